@@ -11,7 +11,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from nftsm.jit import compiled
 
 from nftsm import layout as L
 from nftsm.control.baselines import (
@@ -39,7 +39,7 @@ from nftsm.robot import (
 )
 
 
-@njit(cache=True, error_model="numpy")
+@compiled
 def reference_at(t, params):
     """Reference sample ``(x_r, y_r, theta_r, v_r, w_r, v_r', w_r')`` of the scenario at ``t``."""
     kind = int(params[L.P_REF_KIND])
@@ -51,7 +51,7 @@ def reference_at(t, params):
     )
 
 
-@njit(cache=True, error_model="numpy")
+@compiled
 def measure(state, params):
     """Pose and speeds ``(x, y, theta, v, w)`` of the robot from its plant state."""
     if params[L.P_PLANT_KIND] == L.PLANT_FULL:
@@ -61,13 +61,13 @@ def measure(state, params):
     return state[0], state[1], state[2], state[3], state[4]
 
 
-@njit(cache=True, error_model="numpy")
+@compiled
 def disturbance_at(t, params):
     """``tau_d(t)`` of the scenario's disturbance."""
     return disturbance_torque(params, t)
 
 
-@njit(cache=True, error_model="numpy")
+@compiled
 def plant_rate(t, state, u1, u2, params, rate):
     """Write the plant part of the state derivative under inputs ``u1, u2``.
 
@@ -108,7 +108,7 @@ def plant_rate(t, state, u1, u2, params, rate):
     rate[4] = a_w
 
 
-@njit(cache=True, error_model="numpy")
+@compiled
 def _estimator_features(params, error, v, w, theta, t, features):
     """Fill the estimator's input vector (``estimator.inputs``) for one channel."""
     if features.shape[0] == 1 and params[L.P_EST_INPUT_0] == L.INPUT_E:
@@ -132,7 +132,7 @@ def _estimator_features(params, error, v, w, theta, t, features):
             features[k] = math.cos(t)
 
 
-@njit(cache=True, error_model="numpy")
+@compiled
 def _rbf_estimates(params, e1, e2, v, w, theta, t, controller_state, controller_rate, signals):
     """RBF estimates of both channels, eqs (20)-(23), writing the weight rates of eq (25)."""
     nodes = int(params[L.P_NODES])
@@ -154,7 +154,7 @@ def _rbf_estimates(params, e1, e2, v, w, theta, t, controller_state, controller_
     return estimate1, estimate2
 
 
-@njit(cache=True, error_model="numpy")
+@compiled
 def _saturate(value, limit):
     if value > limit:
         return limit
@@ -163,7 +163,7 @@ def _saturate(value, limit):
     return value
 
 
-@njit(cache=True, error_model="numpy")
+@compiled
 def control_law(t, x, y, theta, v, w, controller_state, params, controller_rate, signals):
     """Evaluate the scenario's control law at one instant.
 
@@ -321,7 +321,7 @@ def control_law(t, x, y, theta, v, w, controller_state, params, controller_rate,
     return tau1, tau2
 
 
-@njit(cache=True, error_model="numpy")
+@compiled
 def record_disturbance(t, theta, params, signals):
     """Complete a record: the true speed disturbance ``delta = E'(theta) tau_d`` (eq (14)) and
     the kinematic Lyapunov function ``xi1`` of the proof (signals only a record needs)."""
@@ -332,7 +332,7 @@ def record_disturbance(t, theta, params, signals):
     signals[L.S_DELTA2] = d_w
 
 
-@njit(cache=True, error_model="numpy")
+@compiled
 def closed_loop_rate(t, state, params, held, u1_held, u2_held, rate, signals):
     """Derivative of the whole state vector.
 
@@ -358,13 +358,13 @@ def closed_loop_rate(t, state, params, held, u1_held, u2_held, rate, signals):
     return u1, u2
 
 
-@njit(cache=True, error_model="numpy")
+@compiled
 def start_sensor_noise(params):
     """Seed the sensor-noise generator of a run (numba's per-thread generator; call once per run)."""
     np.random.seed(int(params[L.P_SENSOR_SEED]))
 
 
-@njit(cache=True, error_model="numpy")
+@compiled
 def _limit_rate(command, previous, max_change):
     change = command - previous
     if change > max_change:
@@ -374,7 +374,7 @@ def _limit_rate(command, previous, max_change):
     return command
 
 
-@njit(cache=True, error_model="numpy")
+@compiled
 def sample_control(t, x, y, theta, v, w, controller_state, params, controller_rate, scratch, queue, samples_taken, u1, u2):
     """One sample of the digital controller: measurement noise, law, rate limit and delay.
 
@@ -423,7 +423,7 @@ def sample_control(t, x, y, theta, v, w, controller_state, params, controller_ra
     return u1, u2, scratch[L.S_TAU1_CMD], scratch[L.S_TAU2_CMD], scratch[L.S_EVENT]
 
 
-@njit(cache=True, error_model="numpy")
+@compiled
 def record_sampled(t, x, y, theta, v, w, controller_state, params, dummy_rate, signals, u1, u2, command1, command2):
     """Signals of a sampled-control run at one time: the true state, the applied input, the last command."""
     control_law(t, x, y, theta, v, w, controller_state, params, dummy_rate, signals)

@@ -30,12 +30,12 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from nftsm.jit import compiled
 
 from nftsm import layout as L
 
 
-@njit(cache=True, error_model="numpy")
+@compiled
 def disturbance_torque(params, t):
     """``tau_d(t)`` of the scenario's disturbance (module kinds, summed by the bit mask).
 
@@ -81,7 +81,7 @@ def disturbance_torque(params, t):
     return d1, d2, d3
 
 
-@njit(cache=True, error_model="numpy")
+@compiled
 def _multisine(params, channel, t):
     """Unit-variance band-limited noise of one channel at ``t``."""
     k = int(params[L.P_NOISE_COMPONENTS])

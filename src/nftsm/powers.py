@@ -10,10 +10,10 @@ from __future__ import annotations
 
 import math
 
-from numba import njit
+from nftsm.jit import compiled
 
 
-@njit(cache=True, error_model="numpy")
+@compiled
 def sig_power(x: float, exponent: float) -> float:
     r"""Real odd power :math:`\operatorname{sig}(x)^a = \operatorname{sign}(x)\,|x|^a`.
 

@@ -41,7 +41,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from nftsm.jit import compiled
 
 LINE = 0
 CIRCLE = 1
@@ -55,7 +55,7 @@ SPLINE_KINDS = ("waypoints", "csv")
 SPLINE_DEGREE = 5
 
 
-@njit(cache=True, error_model="numpy")
+@compiled
 def reference_from_path_derivatives(
     x: float, y: float, x1: float, y1: float, x2: float, y2: float, x3: float, y3: float
 ) -> tuple[float, float, float, float, float, float, float]:
@@ -83,7 +83,7 @@ def reference_from_path_derivatives(
     return x, y, math.atan2(y1, x1), speed, w, v_rate, w_rate
 
 
-@njit(cache=True, error_model="numpy")
+@compiled
 def _quotient_derivatives(n0, n1, n2, n3, d0, d1, d2, d3):
     """Derivatives up to third order of ``n/d`` from those of ``n`` and ``d`` (Leibniz rule)."""
     q0 = n0 / d0
@@ -93,7 +93,7 @@ def _quotient_derivatives(n0, n1, n2, n3, d0, d1, d2, d3):
     return q0, q1, q2, q3
 
 
-@njit(cache=True, error_model="numpy")
+@compiled
 def reference_sample(
     kind: int, speed: float, angular_speed: float, amplitude: float, frequency: float, heading: float, size: float, t: float
 ) -> tuple[float, float, float, float, float, float, float]:
@@ -164,7 +164,7 @@ def reference_sample(
     return reference_from_path_derivatives(x0, y0, x1, y1, x2, y2, x3, y3)
 
 
-@njit(cache=True, error_model="numpy")
+@compiled
 def _polynomial_derivatives(coefficients, offset, stride, segment, dt):
     """Value and first three derivatives at ``dt`` of the degree-5 piece ``segment``.
 
@@ -185,7 +185,7 @@ def _polynomial_derivatives(coefficients, offset, stride, segment, dt):
     return p0, p1, p2, p3
 
 
-@njit(cache=True, error_model="numpy")
+@compiled
 def spline_sample(block, offset, segments, t):
     """Sample a piecewise-polynomial reference stored in ``block`` at ``offset``.
 

@@ -17,16 +17,16 @@ from __future__ import annotations
 
 import math
 
-from numba import njit
+from nftsm.jit import compiled
 
 
-@njit(cache=True, error_model="numpy")
+@compiled
 def wrap_angle(angle: float) -> float:
     """Wrap an angle (rad) to ``[-pi, pi)``."""
     return (angle + math.pi) % (2.0 * math.pi) - math.pi
 
 
-@njit(cache=True, error_model="numpy")
+@compiled
 def kinematics(theta: float, v: float, w: float) -> tuple[float, float, float]:
     r"""Unicycle kinematics, eq (4): :math:`\dot q = S(q) V`.
 
@@ -40,7 +40,7 @@ def kinematics(theta: float, v: float, w: float) -> tuple[float, float, float]:
     return v * math.cos(theta), v * math.sin(theta), w
 
 
-@njit(cache=True, error_model="numpy")
+@compiled
 def pose_error(x: float, y: float, theta: float, x_r: float, y_r: float, theta_r: float) -> tuple[float, float, float]:
     r"""Tracking error in the robot frame, eq (5).
 
@@ -59,7 +59,7 @@ def pose_error(x: float, y: float, theta: float, x_r: float, y_r: float, theta_r
     return c * dx + s * dy, -s * dx + c * dy, wrap_angle(theta_r - theta)
 
 
-@njit(cache=True, error_model="numpy")
+@compiled
 def pose_error_rate(
     x_e: float, y_e: float, theta_e: float, v: float, w: float, v_r: float, w_r: float
 ) -> tuple[float, float, float]:
@@ -74,7 +74,7 @@ def pose_error_rate(
     return y_e * w - v + v_r * math.cos(theta_e), -x_e * w + v_r * math.sin(theta_e), w_r - w
 
 
-@njit(cache=True, error_model="numpy")
+@compiled
 def speed_acceleration(tau1: float, tau2: float, R: float, r: float, m: float, I: float) -> tuple[float, float]:
     r"""Torque-driven part of the speed dynamics, :math:`E\tau` of eqs (12) and (14).
 
@@ -92,7 +92,7 @@ def speed_acceleration(tau1: float, tau2: float, R: float, r: float, m: float, I
     return (tau1 + tau2) / (m * r), R * (tau1 - tau2) / (I * r)
 
 
-@njit(cache=True, error_model="numpy")
+@compiled
 def torque_for_acceleration(a_v: float, a_w: float, R: float, r: float, m: float, I: float) -> tuple[float, float]:
     r"""Inverse of :func:`speed_acceleration`: :math:`\tau = E^{-1} a`, as used in eq (19)/(25).
 
@@ -110,7 +110,7 @@ def torque_for_acceleration(a_v: float, a_w: float, R: float, r: float, m: float
     return common + differential, common - differential
 
 
-@njit(cache=True, error_model="numpy")
+@compiled
 def disturbance_acceleration(theta: float, tau_d1: float, tau_d2: float, tau_d3: float, m: float, I: float) -> tuple[float, float]:
     r"""Disturbance on the speeds, :math:`\delta = E'(\theta)\,\tau_d`, eqs (14)-(15).
 
@@ -123,7 +123,7 @@ def disturbance_acceleration(theta: float, tau_d1: float, tau_d2: float, tau_d3:
     return (math.cos(theta) * tau_d1 + math.sin(theta) * tau_d2) / m, tau_d3 / I
 
 
-@njit(cache=True, error_model="numpy")
+@compiled
 def full_model_acceleration(
     theta: float,
     x_dot: float,

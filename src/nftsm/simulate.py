@@ -17,9 +17,9 @@ import math
 import time
 
 import numpy as np
-from numba import njit
 
 from nftsm import layout as L
+from nftsm.jit import compiled, compiled_allocating
 from nftsm.closed_loop import closed_loop_rate, measure, record_disturbance, record_sampled, sample_control, start_sensor_noise
 from nftsm.model import build_parameters, initial_state
 from nftsm.result import Result, package_versions
@@ -45,7 +45,7 @@ class SingularControl(SimulationDiverged):
     """A terminal sliding-mode law met its singularity (unbounded demand as int e -> 0, e != 0)."""
 
 
-@njit(cache=True, error_model="numpy")
+@compiled
 def state_status(state, bound):
     """``STATUS_OK``, ``STATUS_NOT_FINITE`` or ``STATUS_OUT_OF_BOUND`` for one state vector."""
     status = 0
@@ -57,7 +57,7 @@ def state_status(state, bound):
     return status
 
 
-@njit(cache=True, error_model="numpy")
+@compiled_allocating
 def rk4_trajectory(params, state0, n_steps, trace, weight_trace):
     """Integrate one robot with classic RK4 and record every step.
 
@@ -88,6 +88,26 @@ def rk4_trajectory(params, state0, n_steps, trace, weight_trace):
     state : numpy.ndarray
         That state.
     """
+    n = state0.shape[0]
+    state = state0.copy()
+    stages = np.empty((5, n))
+    signals = np.zeros((2, L.SIGNAL_BUFFER))
+    dim = L.PLANT_DIM_FULL if params[L.P_PLANT_KIND] == L.PLANT_FULL else L.PLANT_DIM_REDUCED
+    controller_rate = np.zeros(n - dim)
+    queue = np.zeros((int(params[L.P_DELAY_SAMPLES]) + 1, 2))
+    status, step = _integrate(params, state, n_steps, trace, weight_trace, stages, signals, controller_rate, queue)
+    return status, step, state
+
+
+@compiled
+def _integrate(params, state, n_steps, trace, weight_trace, stages, signals, controller_rate, queue):
+    """The loop of :func:`rk4_trajectory` on caller-owned work arrays (no allocation).
+
+    ``stages`` holds the stage state and ``k1..k4`` (shape ``(5, n)``); ``signals`` the record
+    and a scratch buffer (shape ``(2, SIGNAL_BUFFER)``); ``controller_rate`` the rate of the
+    controller's state at the last sample (sampled control). ``state`` is advanced in place.
+    Returns ``(status, step)``.
+    """
     dt = params[L.P_DT]
     sampled = params[L.P_CONTROL_SAMPLED] != 0.0
     sample_every = int(params[L.P_SAMPLE_EVERY])
@@ -95,17 +115,17 @@ def rk4_trajectory(params, state0, n_steps, trace, weight_trace):
     bound = params[L.P_STATE_BOUND]
     nodes = int(params[L.P_NODES])
     dim = L.PLANT_DIM_FULL if params[L.P_PLANT_KIND] == L.PLANT_FULL else L.PLANT_DIM_REDUCED
-    n = state0.shape[0]
-    state = state0.copy()
-    stage = np.empty(n)
-    k1 = np.empty(n)
-    k2 = np.empty(n)
-    k3 = np.empty(n)
-    k4 = np.empty(n)
-    signals = np.zeros(L.SIGNAL_BUFFER)
-    scratch = np.zeros(L.SIGNAL_BUFFER)
-    controller_rate = np.zeros(n - dim)
-    queue = np.zeros((int(params[L.P_DELAY_SAMPLES]) + 1, 2))
+    n = state.shape[0]
+    stage = stages[0]
+    k1 = stages[1]
+    k2 = stages[2]
+    k3 = stages[3]
+    k4 = stages[4]
+    record = signals[0]
+    scratch = signals[1]
+    for i in range(scratch.shape[0]):
+        record[i] = 0.0
+        scratch[i] = 0.0
     start_sensor_noise(params)
     samples_taken = 0
     u1 = 0.0
@@ -121,16 +141,18 @@ def rk4_trajectory(params, state0, n_steps, trace, weight_trace):
                     t, x, y, theta, v, w, state[dim:], params, controller_rate, scratch, queue, samples_taken, u1, u2
                 )
                 if event != 0.0:
-                    return STATUS_SINGULAR, step, state
+                    return STATUS_SINGULAR, step
                 samples_taken += 1
-            record_sampled(t, x, y, theta, v, w, state[dim:], params, k1[dim:], signals, u1, u2, command1, command2)
+            record_sampled(t, x, y, theta, v, w, state[dim:], params, k1[dim:], record, u1, u2, command1, command2)
         else:
-            closed_loop_rate(t, state, params, False, 0.0, 0.0, k1, signals)
-            if signals[L.S_EVENT] != 0.0:
-                return STATUS_SINGULAR, step, state
-            record_disturbance(t, state[2], params, signals)
-        trace[step, :] = signals[:L.N_SIGNALS]
-        weight_trace[step, :] = state[dim:dim + 2 * nodes]
+            closed_loop_rate(t, state, params, False, 0.0, 0.0, k1, record)
+            if record[L.S_EVENT] != 0.0:
+                return STATUS_SINGULAR, step
+            record_disturbance(t, state[2], params, record)
+        for i in range(L.N_SIGNALS):
+            trace[step, i] = record[i]
+        for i in range(2 * nodes):
+            weight_trace[step, i] = state[dim + i]
         if step == n_steps:
             break
         if sampled:
@@ -152,17 +174,17 @@ def rk4_trajectory(params, state0, n_steps, trace, weight_trace):
         closed_loop_rate(t + dt, stage, params, sampled, u1, u2, k4, scratch)
         event += scratch[L.S_EVENT]
         if event != 0.0 and not sampled:
-            return STATUS_SINGULAR, step, state
+            return STATUS_SINGULAR, step
         sixth = dt / 6.0
         for i in range(n):
             state[i] += sixth * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
         status = state_status(state, bound)
         if status != 0:
-            return status, step + 1, state
-    return 0, n_steps, state
+            return status, step + 1
+    return 0, n_steps
 
 
-@njit(cache=True, error_model="numpy")
+@compiled_allocating
 def continuous_rate(t, state, params, signals):
     """Closed-loop derivative under continuous control, as a new array (for ``solve_ivp``).
 
@@ -174,7 +196,7 @@ def continuous_rate(t, state, params, signals):
     return rate
 
 
-@njit(cache=True, error_model="numpy")
+@compiled_allocating
 def record_states(params, times, states, trace, weight_trace):
     """Signals of a continuous-control trajectory given its states, shape ``(n_t, n)``."""
     dim = L.PLANT_DIM_FULL if params[L.P_PLANT_KIND] == L.PLANT_FULL else L.PLANT_DIM_REDUCED

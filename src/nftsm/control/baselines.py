@@ -16,13 +16,13 @@ from __future__ import annotations
 
 import math
 
-from numba import njit
+from nftsm.jit import compiled
 
 from nftsm import layout as L
 from nftsm.powers import sig_power
 
 
-@njit(cache=True, error_model="numpy")
+@compiled
 def switching(s: float, kind: int, boundary_layer: float) -> float:
     r"""Switching function: ``sign(s)``, ``sat(s/phi)`` or ``tanh(s/phi)`` (``phi`` the boundary layer)."""
     if kind == L.SWITCH_SAT:
@@ -37,7 +37,7 @@ def switching(s: float, kind: int, boundary_layer: float) -> float:
     return 0.0
 
 
-@njit(cache=True, error_model="numpy")
+@compiled
 def pi_smc_acceleration(e, e_integral, v_c_rate, c, k, switch_kind, boundary_layer):
     r"""The P-I sliding-mode comparison law of the paper's Figures 8-9 (PAPER_NOTES item 17).
 
@@ -59,7 +59,7 @@ def pi_smc_acceleration(e, e_integral, v_c_rate, c, k, switch_kind, boundary_lay
     return v_c_rate - c * e - k * switching(s, switch_kind, boundary_layer), s
 
 
-@njit(cache=True, error_model="numpy")
+@compiled
 def smc_acceleration(e, v_c_rate, c, k, switch_kind, boundary_layer):
     r"""First-order sliding mode on :math:`s = e`: :math:`a = \dot V_c - c e - k\,\mathrm{sw}(s)`.
 
@@ -71,7 +71,7 @@ def smc_acceleration(e, v_c_rate, c, k, switch_kind, boundary_layer):
     return v_c_rate - c * e - k * switching(e, switch_kind, boundary_layer), e
 
 
-@njit(cache=True, error_model="numpy")
+@compiled
 def super_twisting_acceleration(e, z, v_c_rate, k1, k2):
     r"""Super-twisting (second-order sliding mode) on :math:`s = e`.
 
@@ -91,14 +91,14 @@ def super_twisting_acceleration(e, z, v_c_rate, k1, k2):
     return v_c_rate - k1 * sig_power(e, 0.5) + z, -k2 * sign, e
 
 
-@njit(cache=True, error_model="numpy")
+@compiled
 def terminal_surface(e, integral, alpha, beta, p, q):
     r"""Terminal sliding variable :math:`s = e + \alpha\varepsilon + \beta\operatorname{sig}(\varepsilon)^{q/p}`
     (classic TSM for ``alpha = 0``, fast TSM for ``alpha > 0``)."""
     return e + alpha * integral + beta * sig_power(integral, q / p)
 
 
-@njit(cache=True, error_model="numpy")
+@compiled
 def terminal_acceleration(e, integral, v_c_rate, alpha, beta, p, q, k, switch_kind, boundary_layer):
     r"""Classic (``alpha = 0``) or fast (``alpha > 0``) terminal sliding mode on :math:`\varepsilon`.
 
@@ -127,7 +127,7 @@ def terminal_acceleration(e, integral, v_c_rate, alpha, beta, p, q, k, switch_ki
     return a, s, singular_term
 
 
-@njit(cache=True, error_model="numpy")
+@compiled
 def pid_acceleration(e, integral, filtered, v_c_rate, kp, ki, kd, filter_time):
     r"""Computed torque with PID on the speed error (derivative through a first-order filter).
 
@@ -145,7 +145,7 @@ def pid_acceleration(e, integral, filtered, v_c_rate, kp, ki, kd, filter_time):
     return v_c_rate - kp * e - ki * integral - kd * derivative, derivative
 
 
-@njit(cache=True, error_model="numpy")
+@compiled
 def disturbance_observer(z, speed, gain):
     r"""Estimate of the nonlinear disturbance observer, :math:`\hat\delta = z + L V`.
 
@@ -156,7 +156,7 @@ def disturbance_observer(z, speed, gain):
     return z + gain * speed
 
 
-@njit(cache=True, error_model="numpy")
+@compiled
 def disturbance_observer_rate(estimate, applied_acceleration, gain):
     r"""Rate of the observer state, :math:`\dot z = -L(\hat\delta + E\tau)`."""
     return -gain * (estimate + applied_acceleration)

@@ -7,10 +7,10 @@ from __future__ import annotations
 
 import math
 
-from numba import njit
+from nftsm.jit import compiled
 
 
-@njit(cache=True, error_model="numpy")
+@compiled
 def backstepping_velocity(
     x_e: float, y_e: float, theta_e: float, v_r: float, w_r: float, k1: float, k2: float, k3: float
 ) -> tuple[float, float]:
@@ -29,7 +29,7 @@ def backstepping_velocity(
     return v_r * math.cos(theta_e) + k1 * x_e, w_r + k2 * v_r * y_e + k3 * v_r * math.sin(theta_e)
 
 
-@njit(cache=True, error_model="numpy")
+@compiled
 def backstepping_velocity_rate(
     x_e: float,
     y_e: float,
@@ -69,7 +69,7 @@ def backstepping_velocity_rate(
     return v_c_rate, w_c_rate
 
 
-@njit(cache=True, error_model="numpy")
+@compiled
 def kinematic_lyapunov(x_e: float, y_e: float, theta_e: float, k2: float) -> float:
     r"""The kinematic Lyapunov function of the proof, :math:`\xi_1`.
 

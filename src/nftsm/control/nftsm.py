@@ -10,12 +10,12 @@ surface is still computed for reporting.
 
 from __future__ import annotations
 
-from numba import njit
+from nftsm.jit import compiled
 
 from nftsm.powers import sig_power
 
 
-@njit(cache=True, error_model="numpy")
+@compiled
 def nftsm_reaching_law(e: float, alpha: float, beta: float, p: float, q: float, g: float, h: float) -> float:
     r"""Speed-error dynamics imposed by the NFTSM law, eq (17) read correctly.
 
@@ -44,7 +44,7 @@ def nftsm_reaching_law(e: float, alpha: float, beta: float, p: float, q: float, 
     return -sig_power(inner, q / p)
 
 
-@njit(cache=True, error_model="numpy")
+@compiled
 def nftsm_surface(e: float, e_rate: float, alpha: float, beta: float, p: float, q: float, g: float, h: float) -> float:
     r"""Non-singular fast terminal sliding variable, eq (16).
 

@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import math
 
-from numba import njit
+from nftsm.jit import compiled
 
 GAUSSIAN = 0
 LITERAL = 1
@@ -28,7 +28,7 @@ LITERAL = 1
 KERNEL_CODES = {"gaussian": GAUSSIAN, "literal": LITERAL}
 
 
-@njit(cache=True, error_model="numpy")
+@compiled
 def rbf_activation(x: float, centre: float, width: float, kernel: int) -> float:
     r"""One basis function :math:`h_{ij}` of eq (21) for a scalar input (module kernels)."""
     d = x - centre
@@ -37,7 +37,7 @@ def rbf_activation(x: float, centre: float, width: float, kernel: int) -> float:
     return math.exp(-(d * d) / (2.0 * width * width))
 
 
-@njit(cache=True, error_model="numpy")
+@compiled
 def rbf_activation_vector(features, centres, offset, width, kernel):
     r"""Basis function for a vector input: :math:`\exp(-\|x-c\|^2/2b^2)` (or the unsquared norm)."""
     distance_sq = 0.0
@@ -49,7 +49,7 @@ def rbf_activation_vector(features, centres, offset, width, kernel):
     return math.exp(-distance_sq / (2.0 * width * width))
 
 
-@njit(cache=True, error_model="numpy")
+@compiled
 def rbf_estimate_and_rate(features, error, weights, centres, width, gain, kernel, weight_rates):
     r"""Network output, eq (20)/(23), and the weight rate of eq (25) for one channel.
 
