@@ -1,3 +1,5 @@
+import pytest
+
 from nftsm.bench import machine, single_run
 from nftsm.scenario import load_scenario
 
@@ -12,3 +14,13 @@ def test_single_run_benchmark_reports_time_and_rate():
     assert report["steps"] == load_scenario("paper-sine").simulation.n_steps
     assert report["first_call_s"] > 0 and report["nftsm_ms"] > 0
     assert "solve_ivp_ms" not in report and "python_control_ms" not in report  # peers=False skips them
+
+
+def test_batch_benchmark_reports_kernel_and_end_to_end_rates_per_size():
+    from nftsm.bench import batch_throughput
+
+    report = batch_throughput(sizes=(1, 3), duration=0.05)
+    assert set(report["kernel_robot_steps_per_s"]) == {"1", "3"} == set(report["end_to_end_robot_steps_per_s"])
+    assert report["threads"] >= 1
+    for n, rate in report["kernel_robot_steps_per_s"].items():
+        assert report["kernel_robot_steps_per_s_per_core"][n] * report["threads"] == pytest.approx(rate)

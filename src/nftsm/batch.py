@@ -1,9 +1,8 @@
 """Many independent runs at once: one compiled call per chunk, parallel over robots.
 
-Each robot's whole trajectory runs inside one ``prange`` iteration with the *same* compiled
-function as a single run (:func:`nftsm.simulate.rk4_trajectory`), so a robot's result does not
-depend on the batch size, its place in the batch or the number of threads: it is bit-identical
-to ``simulate`` of its scenario (PERFORMANCE_NOTES: parallelise over robots, not time steps).
+Each chunk is one call of :func:`nftsm.simulate.rk4_robots`, the kernel a single run also goes
+through, so a robot's result does not depend on the batch size, its place in the batch or the
+number of threads: it is bit-identical to ``simulate`` of its scenario.
 
 :func:`simulate_metrics` is the entry point of sweeps and Monte Carlo studies.
 """
@@ -14,42 +13,15 @@ from collections.abc import Sequence
 from itertools import groupby
 
 import numpy as np
-from numba import njit, prange
 
 from nftsm import layout as L
 from nftsm.metrics import summary_metrics
 from nftsm.model import build_parameters, initial_state
 from nftsm.result import Result
 from nftsm.scenario import Scenario
-from nftsm.simulate import STATUS_OK, SimulationDiverged, _raise_for_status, rk4_trajectory, simulate
+from nftsm.simulate import STATUS_OK, SimulationDiverged, _raise_for_status, rk4_robots, simulate
 
 CHUNK = 32  # robots per compiled call: bounds the trace memory (about 5 MB per robot for 20 s at 1 ms)
-
-
-@njit(cache=True, parallel=True)
-def rk4_batch(params, states0, n_steps, traces, weight_traces, statuses, final_steps, final_states):
-    """Integrate ``N`` robots, one whole trajectory per parallel iteration.
-
-    Parameters
-    ----------
-    params : numpy.ndarray
-        Shape ``(N, P)``.
-    states0 : numpy.ndarray
-        Shape ``(N, n)``.
-    n_steps : int
-        Steps of every robot (the same for the batch).
-    traces, weight_traces : numpy.ndarray
-        Shapes ``(N, n_steps + 1, N_SIGNALS)`` and ``(N, n_steps + 1, 2 * nodes)``, written.
-    statuses, final_steps : numpy.ndarray
-        Shape ``(N,)`` integers, written with each robot's status and last step.
-    final_states : numpy.ndarray
-        Shape ``(N, n)``, written with each robot's last state.
-    """
-    for i in prange(params.shape[0]):
-        status, step, state = rk4_trajectory(params[i], states0[i], n_steps, traces[i], weight_traces[i])
-        statuses[i] = status
-        final_steps[i] = step
-        final_states[i, :] = state
 
 
 def _batch_key(scenario: Scenario):
@@ -83,27 +55,31 @@ def simulate_batch(scenarios: Sequence[Scenario], threads: int | None = None) ->
     try:
         for (p_len, n_len, n_steps, nodes), group in groupby(keyed, key=lambda item: item[0]):
             members = list(group)
+            # one set of trace buffers per group, reused by its chunks: fresh ones cost a page
+            # fault per 4 kB on first touch, which serialises the threads in the kernel
+            size = min(CHUNK, len(members))
+            buffers = (np.empty((size, n_steps + 1, L.N_SIGNALS)), np.empty((size, n_steps + 1, 2 * nodes)))
             for start in range(0, len(members), CHUNK):
                 chunk = members[start:start + CHUNK]
-                _run_chunk(chunk, p_len, n_len, n_steps, nodes, out)
+                _run_chunk(chunk, p_len, n_len, n_steps, nodes, buffers, out)
     finally:
         numba.set_num_threads(previous_threads)
     return out
 
 
-def _run_chunk(chunk, p_len, n_len, n_steps, nodes, out):
+def _run_chunk(chunk, p_len, n_len, n_steps, nodes, buffers, out):
     count = len(chunk)
     params = np.empty((count, p_len))
     states0 = np.empty((count, n_len))
     for row, (_, _, scenario) in enumerate(chunk):
         params[row] = build_parameters(scenario)
         states0[row] = initial_state(scenario, params[row])
-    traces = np.empty((count, n_steps + 1, L.N_SIGNALS))
-    weights = np.empty((count, n_steps + 1, 2 * nodes))
+    traces = buffers[0][:count]
+    weights = buffers[1][:count]
     statuses = np.zeros(count, dtype=np.int64)
     final_steps = np.zeros(count, dtype=np.int64)
     final_states = np.empty((count, n_len))
-    rk4_batch(params, states0, n_steps, traces, weights, statuses, final_steps, final_states)
+    rk4_robots(params, states0, n_steps, traces, weights, statuses, final_steps, final_states)
     for row, (_, index, scenario) in enumerate(chunk):
         if statuses[row] != STATUS_OK:
             try:

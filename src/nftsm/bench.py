@@ -53,7 +53,7 @@ def single_run(repeat: int = 5, peers: bool = True) -> dict:
 
     from nftsm.model import build_parameters, initial_state
     from nftsm.scenario import load_scenario
-    from nftsm.simulate import continuous_rate, rk4_trajectory
+    from nftsm.simulate import continuous_rate, rk4_single
 
     scenario = load_scenario("paper-sine")
     params = build_parameters(scenario)
@@ -63,9 +63,9 @@ def single_run(repeat: int = 5, peers: bool = True) -> dict:
     weights = np.empty((n_steps + 1, 2 * scenario.estimator.nodes))
 
     started = time.perf_counter()
-    _, _, final = rk4_trajectory(params, state0, n_steps, trace, weights)
+    _, _, final = rk4_single(params, state0, n_steps, trace, weights)
     first_call = time.perf_counter() - started
-    nftsm_s = _best(lambda: rk4_trajectory(params, state0, n_steps, trace, weights), repeat)
+    nftsm_s = _best(lambda: rk4_single(params, state0, n_steps, trace, weights), repeat)
     out = {"scenario": "paper-sine (20 s, dt 1 ms, RK4, continuous)", "steps": n_steps, "first_call_s": first_call,
            "nftsm_ms": nftsm_s * 1e3, "nftsm_steps_per_s": n_steps / nftsm_s}
     if not peers:
@@ -106,24 +106,51 @@ def single_run(repeat: int = 5, peers: bool = True) -> dict:
 
 
 def batch_throughput(sizes=(1, 100, 1000, 10000), duration: float = 1.0) -> dict:
-    """Robot-steps per second of :func:`nftsm.batch.rk4_batch` for several batch sizes.
+    """Robot-steps per second of the batch kernel and of the whole batch path.
 
-    Runs ``paper-sine`` variations (seeds and initial errors) of ``duration`` seconds; the batch
-    is run in chunks of :data:`nftsm.batch.CHUNK` robots.
+    Robots are ``paper-sine`` under the paper's disturbance with their own RBF seed, initial
+    speed error and mass/inertia mismatch, ``duration`` seconds each. ``kernel`` times one call
+    of :func:`nftsm.simulate.rk4_robots` on prepared arrays (the compiled batch alone);
+    ``end_to_end`` times :func:`nftsm.batch.simulate_batch` from scenarios to Results (parameter
+    building, chunks of :data:`nftsm.batch.CHUNK`, copying the traces out). Both use every
+    numba thread; ``per_core`` divides by their number.
     """
+    import numba
+
     from nftsm.batch import simulate_batch
+    from nftsm.model import build_parameters, initial_state
     from nftsm.scenario import load_scenario
+    from nftsm.simulate import rk4_robots
 
     base = load_scenario("paper-sine", {"simulation.duration": duration, "disturbance.kind": "paper"})
+    n_steps = base.simulation.n_steps
+    nodes = base.estimator.nodes
+    threads = numba.get_num_threads()
     simulate_batch([base])  # compile or load the cache
-    rates = {}
+    kernel = {}
+    end_to_end = {}
     for n in sizes:
-        scenarios = [base.with_overrides({"estimator.seed": i}) for i in range(n)]
+        scenarios = [base.with_overrides({"estimator.seed": i, "initial_error.speed": [0.1 + 1e-4 * (i % 100), 0.2],
+                                          "mismatch.m": 0.9 + 0.2 * (i % 7) / 6})
+                     for i in range(n)]
+        params = np.stack([build_parameters(s) for s in scenarios])
+        states0 = np.stack([initial_state(s, p) for s, p in zip(scenarios, params)])
+        traces = np.zeros((n, n_steps + 1, L.N_SIGNALS))  # touched once here, not in the timing
+        weights = np.zeros((n, n_steps + 1, 2 * nodes))
+        statuses = np.zeros(n, dtype=np.int64)
+        final_steps = np.zeros(n, dtype=np.int64)
+        final_states = np.empty_like(states0)
+        elapsed = _best(lambda: rk4_robots(params, states0, n_steps, traces, weights, statuses, final_steps, final_states),
+                        3 if n <= 1000 else 1)
+        kernel[str(n)] = n * n_steps / elapsed
+        del traces, weights
         started = time.perf_counter()
         simulate_batch(scenarios)
-        elapsed = time.perf_counter() - started
-        rates[str(n)] = n * base.simulation.n_steps / elapsed
-    return {"duration_s": duration, "robot_steps_per_s": rates}
+        end_to_end[str(n)] = n * n_steps / (time.perf_counter() - started)
+    return {"duration_s": duration, "threads": threads,
+            "kernel_robot_steps_per_s": kernel,
+            "kernel_robot_steps_per_s_per_core": {n: rate / threads for n, rate in kernel.items()},
+            "end_to_end_robot_steps_per_s": end_to_end}
 
 
 def run_all(quick: bool = False) -> dict:

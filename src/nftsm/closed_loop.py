@@ -68,12 +68,13 @@ def disturbance_at(t, params):
 
 
 @compiled
-def plant_rate(t, state, u1, u2, params, rate):
-    """Write the plant part of the state derivative under inputs ``u1, u2``.
+def plant_rate(tau_d, state, u1, u2, params, rate):
+    """Write the plant part of the state derivative under inputs ``u1, u2`` and disturbance ``tau_d``.
 
     The inputs are the wheel torques ``tau1, tau2`` (N m): reduced plant eq (4) with eq (15),
     full plant eq (26) corrected. Under the ``kinematic_only`` law they are the speeds
-    ``(v, w)`` themselves and the plant is eq (4) alone (ideal velocity tracking).
+    ``(v, w)`` themselves and the plant is eq (4) alone (ideal velocity tracking). ``tau_d`` is
+    :func:`disturbance_at` of the time.
     """
     theta = state[2]
     if params[L.P_CTRL_KIND] == L.CTRL_KINEMATIC_ONLY:
@@ -85,7 +86,7 @@ def plant_rate(t, state, u1, u2, params, rate):
     r = params[L.P_WHEEL_RADIUS]
     m = params[L.P_MASS]
     I = params[L.P_INERTIA]
-    tau_d1, tau_d2, tau_d3 = disturbance_at(t, params)
+    tau_d1, tau_d2, tau_d3 = tau_d
     if params[L.P_PLANT_KIND] == L.PLANT_FULL:
         x_ddot, y_ddot, theta_ddot = full_model_acceleration(
             theta, state[3], state[4], state[5], u1, u2, tau_d1, tau_d2, tau_d3, R, r, m, I,
@@ -164,7 +165,7 @@ def _saturate(value, limit):
 
 
 @compiled
-def control_law(t, x, y, theta, v, w, controller_state, params, controller_rate, signals):
+def control_law(t, reference, x, y, theta, v, w, controller_state, params, controller_rate, signals):
     """Evaluate the scenario's control law at one instant.
 
     Reference sample, pose error (5), kinematic law (7), speed error (13), the rate of ``V_c``
@@ -176,6 +177,8 @@ def control_law(t, x, y, theta, v, w, controller_state, params, controller_rate,
     ----------
     t : float
         Time (s).
+    reference : tuple of float
+        :func:`reference_at` of ``t``.
     x, y, theta, v, w : float
         Measured pose and speeds.
     controller_state : numpy.ndarray
@@ -194,7 +197,7 @@ def control_law(t, x, y, theta, v, w, controller_state, params, controller_rate,
         The plant inputs: the torques ``(tau1, tau2)`` in N m (the speeds ``(v_c, w_c)`` under
         ``kinematic_only``).
     """
-    x_r, y_r, theta_r, v_r, w_r, v_r_rate, w_r_rate = reference_at(t, params)
+    x_r, y_r, theta_r, v_r, w_r, v_r_rate, w_r_rate = reference
     k1 = params[L.P_K1]
     k2 = params[L.P_K2]
     k3 = params[L.P_K3]
@@ -322,11 +325,11 @@ def control_law(t, x, y, theta, v, w, controller_state, params, controller_rate,
 
 
 @compiled
-def record_disturbance(t, theta, params, signals):
+def record_disturbance(tau_d, theta, params, signals):
     """Complete a record: the true speed disturbance ``delta = E'(theta) tau_d`` (eq (14)) and
     the kinematic Lyapunov function ``xi1`` of the proof (signals only a record needs)."""
     signals[L.S_XI1] = kinematic_lyapunov(signals[L.S_X_E], signals[L.S_Y_E], signals[L.S_THETA_E], params[L.P_K2])
-    tau_d1, tau_d2, tau_d3 = disturbance_at(t, params)
+    tau_d1, tau_d2, tau_d3 = tau_d
     d_v, d_w = disturbance_acceleration(theta, tau_d1, tau_d2, tau_d3, params[L.P_MASS], params[L.P_INERTIA])
     signals[L.S_DELTA1] = d_v
     signals[L.S_DELTA2] = d_w
@@ -334,7 +337,7 @@ def record_disturbance(t, theta, params, signals):
 
 @compiled
 def closed_loop_rate(t, state, params, held, u1_held, u2_held, rate, signals):
-    """Derivative of the whole state vector.
+    """Derivative of the whole state vector at time ``t``.
 
     With ``held = False`` (continuous control) the law is evaluated here and the controller's
     state moves with it; with ``held = True`` (sampled control between samples) the inputs are
@@ -345,6 +348,19 @@ def closed_loop_rate(t, state, params, held, u1_held, u2_held, rate, signals):
     tuple of float
         The plant inputs applied.
     """
+    return closed_loop_rate_given(
+        t, reference_at(t, params), disturbance_at(t, params), state, params, held, u1_held, u2_held, rate, signals
+    )
+
+
+@compiled
+def closed_loop_rate_given(t, reference, tau_d, state, params, held, u1_held, u2_held, rate, signals):
+    """:func:`closed_loop_rate` given the time's :func:`reference_at` and :func:`disturbance_at`.
+
+    The integrator evaluates those once per distinct time (an RK4 step has three: its start,
+    middle and end, the end being the next step's start) instead of once per stage.
+    ``reference`` is not read when ``held``.
+    """
     dim = L.PLANT_DIM_FULL if params[L.P_PLANT_KIND] == L.PLANT_FULL else L.PLANT_DIM_REDUCED
     if held:
         u1 = u1_held
@@ -353,8 +369,8 @@ def closed_loop_rate(t, state, params, held, u1_held, u2_held, rate, signals):
             rate[i] = 0.0
     else:
         x, y, theta, v, w = measure(state, params)
-        u1, u2 = control_law(t, x, y, theta, v, w, state[dim:], params, rate[dim:], signals)
-    plant_rate(t, state, u1, u2, params, rate)
+        u1, u2 = control_law(t, reference, x, y, theta, v, w, state[dim:], params, rate[dim:], signals)
+    plant_rate(tau_d, state, u1, u2, params, rate)
     return u1, u2
 
 
@@ -375,7 +391,7 @@ def _limit_rate(command, previous, max_change):
 
 
 @compiled
-def sample_control(t, x, y, theta, v, w, controller_state, params, controller_rate, scratch, queue, samples_taken, u1, u2):
+def sample_control(t, reference, x, y, theta, v, w, controller_state, params, controller_rate, scratch, queue, samples_taken, u1, u2):
     """One sample of the digital controller: measurement noise, law, rate limit and delay.
 
     The true pose and speeds get seeded Gaussian noise (``sensor.*``), the law runs on them,
@@ -386,6 +402,8 @@ def sample_control(t, x, y, theta, v, w, controller_state, params, controller_ra
 
     Parameters
     ----------
+    reference : tuple of float
+        :func:`reference_at` of ``t``.
     queue : numpy.ndarray
         Shape ``(DELAY_SAMPLES + 1, 2)``, the commands in flight (the caller keeps it).
     samples_taken : int
@@ -406,7 +424,7 @@ def sample_control(t, x, y, theta, v, w, controller_state, params, controller_ra
         theta += std[2] * np.random.standard_normal()
         v += std[3] * np.random.standard_normal()
         w += std[4] * np.random.standard_normal()
-    c1, c2 = control_law(t, x, y, theta, v, w, controller_state, params, controller_rate, scratch)
+    c1, c2 = control_law(t, reference, x, y, theta, v, w, controller_state, params, controller_rate, scratch)
     delay = queue.shape[0] - 1
     if samples_taken > 0:
         max_change = params[L.P_RATE_LIMIT] * params[L.P_SAMPLE_EVERY] * params[L.P_DT]
@@ -424,12 +442,15 @@ def sample_control(t, x, y, theta, v, w, controller_state, params, controller_ra
 
 
 @compiled
-def record_sampled(t, x, y, theta, v, w, controller_state, params, dummy_rate, signals, u1, u2, command1, command2):
-    """Signals of a sampled-control run at one time: the true state, the applied input, the last command."""
-    control_law(t, x, y, theta, v, w, controller_state, params, dummy_rate, signals)
+def record_sampled(t, reference, tau_d, x, y, theta, v, w, controller_state, params, dummy_rate, signals, u1, u2, command1, command2):
+    """Signals of a sampled-control run at one time: the true state, the applied input, the last command.
+
+    ``reference`` and ``tau_d`` are :func:`reference_at` and :func:`disturbance_at` of ``t``.
+    """
+    control_law(t, reference, x, y, theta, v, w, controller_state, params, dummy_rate, signals)
     if params[L.P_CTRL_KIND] != L.CTRL_KINEMATIC_ONLY:
         signals[L.S_TAU1] = u1
         signals[L.S_TAU2] = u2
         signals[L.S_TAU1_CMD] = command1
         signals[L.S_TAU2_CMD] = command2
-    record_disturbance(t, theta, params, signals)
+    record_disturbance(tau_d, theta, params, signals)

@@ -43,10 +43,10 @@ def plant_system(scenario: Scenario | str):
         raise ValueError("plant_system takes torques; controller.kind='kinematic_only' commands speeds")
     rate = np.zeros(5)
 
-    from nftsm.closed_loop import plant_rate
+    from nftsm.closed_loop import disturbance_at, plant_rate
 
     def update(t, x, u, _params):
-        plant_rate(t, np.ascontiguousarray(x, dtype=float), float(u[0]), float(u[1]), params, rate)
+        plant_rate(disturbance_at(t, params), np.ascontiguousarray(x, dtype=float), float(u[0]), float(u[1]), params, rate)
         return rate.copy()
 
     return control.nlsys(update, None, states=list(PLANT_STATES), inputs=["tau1", "tau2"], outputs=list(PLANT_STATES),

@@ -637,7 +637,7 @@ def simulate_mujoco(scenario, overrides=None, **options):
         reset the state silently) or a tipped-over robot, with the time and the state.
     """
     from nftsm import layout as L
-    from nftsm.closed_loop import disturbance_at, measure, record_sampled, sample_control, start_sensor_noise
+    from nftsm.closed_loop import disturbance_at, measure, record_sampled, reference_at, sample_control, start_sensor_noise
     from nftsm.model import build_parameters, initial_state
     from nftsm.result import Result, package_versions
     from nftsm.scenario import Scenario, load_scenario
@@ -713,12 +713,14 @@ def simulate_mujoco(scenario, overrides=None, **options):
             raise SimulationDiverged(
                 f"the robot tipped over: chassis tilt beyond tilt_limit={physics.tilt_limit:g} rad", t, state, names
             )
+        reference = reference_at(t, params)
         tau1, tau2, command1, command2, event = sample_control(
-            t, x, y, theta, v, w, controller_state, params, controller_rate, scratch, queue, k, tau1, tau2
+            t, reference, x, y, theta, v, w, controller_state, params, controller_rate, scratch, queue, k, tau1, tau2
         )
         if event != 0.0:
             raise SingularControl(f"{scenario.controller.kind} singularity (see nftsm.simulate.SingularControl)", t, state, names)
-        record_sampled(t, x, y, theta, v, w, controller_state, params, dummy_rate, signals, tau1, tau2, command1, command2)
+        record_sampled(t, reference, disturbance_at(t, params), x, y, theta, v, w, controller_state, params, dummy_rate, signals,
+                       tau1, tau2, command1, command2)
         trace[k, :] = signals[:L.N_SIGNALS]
         weight_trace[k, :] = controller_state[:2 * nodes]
         if k == n_samples:

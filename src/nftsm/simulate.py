@@ -17,10 +17,21 @@ import math
 import time
 
 import numpy as np
+from numba import njit, prange
 
 from nftsm import layout as L
 from nftsm.jit import compiled, compiled_allocating
-from nftsm.closed_loop import closed_loop_rate, measure, record_disturbance, record_sampled, sample_control, start_sensor_noise
+from nftsm.closed_loop import (
+    closed_loop_rate,
+    closed_loop_rate_given,
+    disturbance_at,
+    measure,
+    record_disturbance,
+    record_sampled,
+    reference_at,
+    sample_control,
+    start_sensor_noise,
+)
 from nftsm.model import build_parameters, initial_state
 from nftsm.result import Result, package_versions
 from nftsm.scenario import Scenario, load_scenario
@@ -132,23 +143,27 @@ def _integrate(params, state, n_steps, trace, weight_trace, stages, signals, con
     u2 = 0.0
     command1 = 0.0
     command2 = 0.0
+    half = 0.5 * dt
+    sixth = dt / 6.0
+    reference = reference_at(0.0, params)
+    tau_d = disturbance_at(0.0, params)
     for step in range(n_steps + 1):
-        t = step * dt
+        t = step * dt  # ``reference`` and ``tau_d`` are those of t (the previous step's end)
         if sampled:
             x, y, theta, v, w = measure(state, params)
             if step % sample_every == 0:
                 u1, u2, command1, command2, event = sample_control(
-                    t, x, y, theta, v, w, state[dim:], params, controller_rate, scratch, queue, samples_taken, u1, u2
+                    t, reference, x, y, theta, v, w, state[dim:], params, controller_rate, scratch, queue, samples_taken, u1, u2
                 )
                 if event != 0.0:
                     return STATUS_SINGULAR, step
                 samples_taken += 1
-            record_sampled(t, x, y, theta, v, w, state[dim:], params, k1[dim:], record, u1, u2, command1, command2)
+            record_sampled(t, reference, tau_d, x, y, theta, v, w, state[dim:], params, k1[dim:], record, u1, u2, command1, command2)
         else:
-            closed_loop_rate(t, state, params, False, 0.0, 0.0, k1, record)
+            closed_loop_rate_given(t, reference, tau_d, state, params, False, 0.0, 0.0, k1, record)
             if record[L.S_EVENT] != 0.0:
                 return STATUS_SINGULAR, step
-            record_disturbance(t, state[2], params, record)
+            record_disturbance(tau_d, state[2], params, record)
         for i in range(L.N_SIGNALS):
             trace[step, i] = record[i]
         for i in range(2 * nodes):
@@ -159,29 +174,75 @@ def _integrate(params, state, n_steps, trace, weight_trace, stages, signals, con
             if step % sample_every == 0:
                 for i in range(dim, n):
                     state[i] += sample_time * controller_rate[i - dim]
-            closed_loop_rate(t, state, params, True, u1, u2, k1, scratch)
-        half = 0.5 * dt
+            closed_loop_rate_given(t, reference, tau_d, state, params, True, u1, u2, k1, scratch)
+            reference_half = reference  # not read by held stages
+        else:
+            reference_half = reference_at(t + half, params)
+        tau_d_half = disturbance_at(t + half, params)
+        t_next = (step + 1) * dt
+        reference = reference_at(t_next, params)
+        tau_d = disturbance_at(t_next, params)
         for i in range(n):
             stage[i] = state[i] + half * k1[i]
-        closed_loop_rate(t + half, stage, params, sampled, u1, u2, k2, scratch)
+        closed_loop_rate_given(t + half, reference_half, tau_d_half, stage, params, sampled, u1, u2, k2, scratch)
         event = scratch[L.S_EVENT]
         for i in range(n):
             stage[i] = state[i] + half * k2[i]
-        closed_loop_rate(t + half, stage, params, sampled, u1, u2, k3, scratch)
+        closed_loop_rate_given(t + half, reference_half, tau_d_half, stage, params, sampled, u1, u2, k3, scratch)
         event += scratch[L.S_EVENT]
         for i in range(n):
             stage[i] = state[i] + dt * k3[i]
-        closed_loop_rate(t + dt, stage, params, sampled, u1, u2, k4, scratch)
+        closed_loop_rate_given(t_next, reference, tau_d, stage, params, sampled, u1, u2, k4, scratch)
         event += scratch[L.S_EVENT]
         if event != 0.0 and not sampled:
             return STATUS_SINGULAR, step
-        sixth = dt / 6.0
         for i in range(n):
             state[i] += sixth * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
         status = state_status(state, bound)
         if status != 0:
             return status, step + 1
     return 0, n_steps
+
+
+@njit(cache=True, parallel=True)
+def rk4_robots(params, states0, n_steps, traces, weight_traces, statuses, final_steps, final_states):
+    """Integrate ``N`` robots with :func:`rk4_trajectory`, one whole trajectory per parallel iteration.
+
+    This is the only entry to the fixed-step kernel: a single run is a batch of one. Numba
+    re-optimises a callee inside each caller, and a parallel caller's copy was seen to round
+    differently from a serial one by an ulp; with one entry, every robot runs the same machine
+    code whatever the batch size, its place in the batch or the number of threads, so its
+    result is bit-identical (PERFORMANCE_NOTES: parallelise over robots, not time steps).
+
+    Parameters
+    ----------
+    params : numpy.ndarray
+        Shape ``(N, P)``.
+    states0 : numpy.ndarray
+        Shape ``(N, n)``.
+    n_steps : int
+        Steps of every robot (the same for the batch).
+    traces, weight_traces : numpy.ndarray
+        Shapes ``(N, n_steps + 1, N_SIGNALS)`` and ``(N, n_steps + 1, 2 * nodes)``, written.
+    statuses, final_steps : numpy.ndarray
+        Shape ``(N,)`` integers, written with each robot's status and last step.
+    final_states : numpy.ndarray
+        Shape ``(N, n)``, written with each robot's last state.
+    """
+    for i in prange(params.shape[0]):
+        status, step, state = rk4_trajectory(params[i], states0[i], n_steps, traces[i], weight_traces[i])
+        statuses[i] = status
+        final_steps[i] = step
+        final_states[i, :] = state
+
+
+def rk4_single(params: np.ndarray, state0: np.ndarray, n_steps: int, trace: np.ndarray, weight_trace: np.ndarray):
+    """One robot through :func:`rk4_robots` (a batch of one): ``(status, step, final_state)``."""
+    statuses = np.zeros(1, dtype=np.int64)
+    final_steps = np.zeros(1, dtype=np.int64)
+    final_states = np.empty((1, state0.shape[0]))
+    rk4_robots(params[None], state0[None], n_steps, trace[None], weight_trace[None], statuses, final_steps, final_states)
+    return int(statuses[0]), int(final_steps[0]), final_states[0]
 
 
 @compiled_allocating
@@ -205,7 +266,7 @@ def record_states(params, times, states, trace, weight_trace):
     signals = np.zeros(L.SIGNAL_BUFFER)
     for k in range(times.shape[0]):
         closed_loop_rate(times[k], states[k], params, False, 0.0, 0.0, rate, signals)
-        record_disturbance(times[k], states[k, 2], params, signals)
+        record_disturbance(disturbance_at(times[k], params), states[k, 2], params, signals)
         trace[k, :] = signals[:L.N_SIGNALS]
         weight_trace[k, :] = states[k, dim:dim + 2 * nodes]
 
@@ -269,7 +330,7 @@ def simulate(scenario: Scenario | str, overrides: dict | list[str] | None = None
     weight_trace = np.empty((n_steps + 1, 2 * nodes))
     started = time.perf_counter()
     if sim.method == "rk4":
-        status, step, state = rk4_trajectory(params, state0, n_steps, trace, weight_trace)
+        status, step, state = rk4_single(params, state0, n_steps, trace, weight_trace)
         _raise_for_status(status, step * sim.dt, state, scenario)
     else:
         _solve_ivp(scenario, params, state0, trace, weight_trace)
