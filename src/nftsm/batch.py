@@ -36,18 +36,36 @@ def simulate_batch(scenarios: Sequence[Scenario], threads: int | None = None) ->
     Scenarios that need another path (``solve_ivp``, the MuJoCo plant) run one by one through
     :func:`~nftsm.simulate.simulate`. ``threads`` caps numba's threads for this call.
     """
+    out: list = [None] * len(scenarios)
+
+    def keep(index, outcome):
+        if isinstance(outcome, Result) and outcome.provenance.get("batch"):  # views of reused buffers
+            outcome = Result(signals={name: values.copy() for name, values in outcome.signals.items()},
+                             weights=outcome.weights.copy(), scenario=outcome.scenario, provenance=outcome.provenance)
+        out[index] = outcome
+
+    _simulate_each(scenarios, threads, keep)
+    return out
+
+
+def _simulate_each(scenarios: Sequence[Scenario], threads: int | None, consume) -> None:
+    """Simulate every scenario and call ``consume(index, outcome)`` for each (in no set order).
+
+    ``outcome`` is a :class:`Result` or the :class:`SimulationDiverged`. A Result of the compiled
+    path (``provenance["batch"]``) holds *views* of trace buffers that the next chunk
+    overwrites: ``consume`` must use or copy it before returning.
+    """
     import numba
 
-    out: list = [None] * len(scenarios)
     fast = []
     for index, scenario in enumerate(scenarios):
         if scenario.simulation.method == "rk4" and scenario.robot.plant != "mujoco":
             fast.append((index, scenario))
         else:
             try:
-                out[index] = simulate(scenario)
+                consume(index, simulate(scenario))
             except SimulationDiverged as error:
-                out[index] = error
+                consume(index, error)
     keyed = sorted(((_batch_key(s), i, s) for i, s in fast), key=lambda item: (item[0], item[1]))
     previous_threads = numba.get_num_threads()
     if threads:
@@ -60,14 +78,12 @@ def simulate_batch(scenarios: Sequence[Scenario], threads: int | None = None) ->
             size = min(CHUNK, len(members))
             buffers = (np.empty((size, n_steps + 1, L.N_SIGNALS)), np.empty((size, n_steps + 1, 2 * nodes)))
             for start in range(0, len(members), CHUNK):
-                chunk = members[start:start + CHUNK]
-                _run_chunk(chunk, p_len, n_len, n_steps, nodes, buffers, out)
+                _run_chunk(members[start:start + CHUNK], p_len, n_len, n_steps, nodes, buffers, consume)
     finally:
         numba.set_num_threads(previous_threads)
-    return out
 
 
-def _run_chunk(chunk, p_len, n_len, n_steps, nodes, buffers, out):
+def _run_chunk(chunk, p_len, n_len, n_steps, nodes, buffers, consume):
     count = len(chunk)
     params = np.empty((count, p_len))
     states0 = np.empty((count, n_len))
@@ -85,12 +101,12 @@ def _run_chunk(chunk, p_len, n_len, n_steps, nodes, buffers, out):
             try:
                 _raise_for_status(int(statuses[row]), final_steps[row] * scenario.simulation.dt, final_states[row], scenario)
             except SimulationDiverged as error:
-                out[index] = error
+                consume(index, error)
             continue
-        signals = {name: traces[row, :, i].copy() for i, name in enumerate(L.SIGNALS)}
+        signals = {name: traces[row, :, i] for i, name in enumerate(L.SIGNALS)}
         signals["theta_r"] = np.unwrap(signals["theta_r"])
-        out[index] = Result(signals=signals, weights=weights[row].reshape(n_steps + 1, 2, nodes).copy(), scenario=scenario,
-                            provenance={"seed": scenario.estimator.seed, "batch": True})
+        consume(index, Result(signals=signals, weights=weights[row].reshape(n_steps + 1, 2, nodes), scenario=scenario,
+                              provenance={"seed": scenario.estimator.seed, "batch": True}))
 
 
 def simulate_metrics(scenarios: Sequence[Scenario], threads: int | None = None) -> list[dict[str, float]]:
@@ -110,12 +126,15 @@ def simulate_metrics(scenarios: Sequence[Scenario], threads: int | None = None) 
     list of dict
         One dict per scenario, in order.
     """
-    rows = []
-    for outcome in simulate_batch(scenarios, threads):
+    rows: list = [None] * len(scenarios)
+
+    def measure(index, outcome):
         if isinstance(outcome, SimulationDiverged):
-            rows.append({"diverged": 1.0, "diverged_time": outcome.time})
+            rows[index] = {"diverged": 1.0, "diverged_time": outcome.time}
         else:
-            rows.append({**summary_metrics(outcome), "diverged": 0.0, "diverged_time": float("nan")})
+            rows[index] = {**summary_metrics(outcome), "diverged": 0.0, "diverged_time": float("nan")}
+
+    _simulate_each(scenarios, threads, measure)
     keys = list(_metric_keys())
     return [{key: row.get(key, float("nan")) for key in keys} for row in rows]
 

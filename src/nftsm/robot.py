@@ -22,7 +22,9 @@ from nftsm.jit import compiled
 
 @compiled
 def wrap_angle(angle: float) -> float:
-    """Wrap an angle (rad) to ``[-pi, pi)``."""
+    """Wrap an angle (rad) to ``[-pi, pi)``; an angle already there is returned unchanged."""
+    if -math.pi <= angle < math.pi:
+        return angle
     return (angle + math.pi) % (2.0 * math.pi) - math.pi
 
 
