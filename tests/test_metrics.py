@@ -50,3 +50,19 @@ def test_summary_of_a_run_is_consistent(run):
     assert m["max_abs_tau"] == max(np.max(np.abs(result["tau1"])), np.max(np.abs(result["tau2"])))
     assert m["chattering_grid_s"] == 1e-3
     assert all(np.isfinite(v) for k, v in m.items() if not k.startswith("settle"))
+
+
+def test_compiled_metrics_match_numpy_on_irregular_grids_and_strided_views():
+    rng = np.random.default_rng(3)
+    grid = np.cumsum(rng.uniform(1e-3, 2e-3, 5000))
+    table = rng.normal(size=(grid.size, 3))
+    e = table[:, 1]  # a strided view, as batch results hold
+    assert not e.flags.c_contiguous
+    assert iae(grid, e) == pytest.approx(np.trapezoid(np.abs(e), grid), rel=1e-12)
+    assert ise(grid, e) == pytest.approx(np.trapezoid(e**2, grid), rel=1e-12)
+    assert itae(grid, e) == pytest.approx(np.trapezoid(grid * np.abs(e), grid), rel=1e-12)
+    assert rms(e) == pytest.approx(np.sqrt(np.mean(e**2)), rel=1e-12)
+    assert control_effort(grid, e, table[:, 2]) == pytest.approx(np.trapezoid(e**2 + table[:, 2] ** 2, grid), rel=1e-12)
+    tail = grid >= grid[0] + 0.5 * (grid[-1] - grid[0])
+    assert residual(grid, e) == pytest.approx(np.sqrt(np.mean(e[tail] ** 2)), rel=1e-12)
+    assert math.isnan(rms(np.zeros(0)))

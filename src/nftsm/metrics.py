@@ -11,33 +11,67 @@ import math
 
 import numpy as np
 
+from nftsm.jit import compiled
+
 POSE_ERRORS = ("x_e", "y_e", "theta_e")
 SPEED_ERRORS = ("e1", "e2")
 TORQUES = ("tau1", "tau2")
 
 
-def _trapezoid(values: np.ndarray, t: np.ndarray) -> float:
-    return float(np.trapezoid(values, t))
+@compiled
+def error_integrals(t, error):
+    r"""IAE, ISE and ITAE (trapezoidal rule) and the RMS over the samples, in one pass.
+
+    Returns
+    -------
+    tuple of float
+        :math:`(\int |e|\,dt,\ \int e^2\,dt,\ \int t|e|\,dt,\ \sqrt{\overline{e^2}})`.
+    """
+    if t.shape[0] == 0:
+        return math.nan, math.nan, math.nan, math.nan
+    absolute = 0.0
+    squared = 0.0
+    timed = 0.0
+    total_sq = error[0] * error[0]
+    for k in range(1, t.shape[0]):
+        h = 0.5 * (t[k] - t[k - 1])
+        a0 = abs(error[k - 1])
+        a1 = abs(error[k])
+        sq = error[k] * error[k]
+        absolute += h * (a0 + a1)
+        squared += h * (a0 * a0 + sq)
+        timed += h * (t[k - 1] * a0 + t[k] * a1)
+        total_sq += sq
+    return absolute, squared, timed, math.sqrt(total_sq / t.shape[0])
 
 
 def iae(t: np.ndarray, error: np.ndarray) -> float:
     r"""Integral of absolute error :math:`\int |e|\,dt`."""
-    return _trapezoid(np.abs(error), t)
+    return error_integrals(t, error)[0]
 
 
 def ise(t: np.ndarray, error: np.ndarray) -> float:
     r"""Integral of squared error :math:`\int e^2\,dt`."""
-    return _trapezoid(np.square(error), t)
+    return error_integrals(t, error)[1]
 
 
 def itae(t: np.ndarray, error: np.ndarray) -> float:
     r"""Integral of time-weighted absolute error :math:`\int t\,|e|\,dt`."""
-    return _trapezoid(t * np.abs(error), t)
+    return error_integrals(t, error)[2]
 
 
 def rms(error: np.ndarray) -> float:
     """Root mean square over the samples."""
-    return float(np.sqrt(np.mean(np.square(error))))
+    error = np.asarray(error, dtype=float)
+    return error_integrals(np.zeros(error.shape[0]), error)[3]
+
+
+@compiled
+def _last_outside(error, tolerance):
+    for k in range(error.shape[0] - 1, -1, -1):
+        if not abs(error[k]) < tolerance:
+            return k
+    return -1
 
 
 def settle_time(t: np.ndarray, error: np.ndarray, tolerance: float) -> float:
@@ -47,16 +81,23 @@ def settle_time(t: np.ndarray, error: np.ndarray, tolerance: float) -> float:
     """
     if not tolerance > 0:
         raise ValueError(f"tolerance must be > 0; got {tolerance!r}")
-    outside = np.flatnonzero(np.abs(error) >= tolerance)
-    if outside.size == 0:
+    last = _last_outside(error, float(tolerance))
+    if last < 0:
         return float(t[0])
-    last = outside[-1]
     return float(t[last + 1]) if last + 1 < t.size else math.nan
 
 
+@compiled
+def _effort(t, tau1, tau2):
+    total = 0.0
+    for k in range(1, t.shape[0]):
+        total += 0.5 * (t[k] - t[k - 1]) * (tau1[k - 1] ** 2 + tau2[k - 1] ** 2 + tau1[k] ** 2 + tau2[k] ** 2)
+    return total
+
+
 def control_effort(t: np.ndarray, tau1: np.ndarray, tau2: np.ndarray) -> float:
-    r"""Control effort :math:`\int (\tau_1^2 + \tau_2^2)\,dt` (N^2 m^2 s)."""
-    return _trapezoid(np.square(tau1) + np.square(tau2), t)
+    r"""Control effort :math:`\int (\tau_1^2 + \tau_2^2)\,dt` (N^2 m^2 s), trapezoidal rule."""
+    return _effort(t, tau1, tau2)
 
 
 def resample_step(t: np.ndarray, grid_step: float) -> np.ndarray:
@@ -89,15 +130,33 @@ def chattering_index(t: np.ndarray, signal: np.ndarray, grid_step: float = 1e-3)
         Units of the signal per second.
     """
     index = resample_step(t, grid_step)
-    sampled = signal[index]
     duration = float(t[index[-1]] - t[index[0]])
-    return float(np.sum(np.abs(np.diff(sampled))) / duration)
+    return _total_variation(signal, int(index[1] - index[0]) if index.size > 1 else 1) / duration
+
+
+@compiled
+def _total_variation(signal, stride):
+    total = 0.0
+    for k in range(stride, signal.shape[0], stride):
+        total += abs(signal[k] - signal[k - stride])
+    return total
 
 
 def residual(t: np.ndarray, error: np.ndarray, fraction: float = 0.5) -> float:
     """RMS of ``error`` over the last ``fraction`` of the run (steady-state size)."""
     start = t[0] + (1.0 - fraction) * (t[-1] - t[0])
-    return rms(error[t >= start])
+    return _tail_rms(t, error, start)
+
+
+@compiled
+def _tail_rms(t, error, start):
+    total = 0.0
+    count = 0
+    for k in range(t.shape[0]):
+        if t[k] >= start:
+            total += error[k] * error[k]
+            count += 1
+    return math.sqrt(total / count) if count else math.nan
 
 
 def summary_metrics(result, pose_tolerance: float = 1e-2, speed_tolerance: float = 1e-3, chattering_grid: float = 1e-3) -> dict[str, float]:
@@ -117,10 +176,7 @@ def summary_metrics(result, pose_tolerance: float = 1e-2, speed_tolerance: float
     out: dict[str, float] = {}
     for name in POSE_ERRORS + SPEED_ERRORS:
         error = result[name]
-        out[f"iae_{name}"] = iae(t, error)
-        out[f"ise_{name}"] = ise(t, error)
-        out[f"itae_{name}"] = itae(t, error)
-        out[f"rms_{name}"] = rms(error)
+        out[f"iae_{name}"], out[f"ise_{name}"], out[f"itae_{name}"], out[f"rms_{name}"] = error_integrals(t, error)
         out[f"residual_{name}"] = residual(t, error)
         tolerance = pose_tolerance if name in POSE_ERRORS else speed_tolerance
         out[f"settle_{name}"] = settle_time(t, error, tolerance)
