@@ -23,4 +23,4 @@ def test_batch_benchmark_reports_kernel_and_end_to_end_rates_per_size():
     assert set(report["kernel_robot_steps_per_s"]) == {"1", "3"} == set(report["end_to_end_robot_steps_per_s"])
     assert report["threads"] >= 1
     for n, rate in report["kernel_robot_steps_per_s"].items():
-        assert report["kernel_robot_steps_per_s_per_core"][n] * report["threads"] == pytest.approx(rate)
+        assert report["kernel_robot_steps_per_s_per_core"][n] * min(report["threads"], int(n)) == pytest.approx(rate)

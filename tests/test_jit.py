@@ -1,46 +1,66 @@
-import os
+"""numba checks a cached function against its own file only; nftsm.jit makes the package's caches
+depend on all of its sources. Checked end to end in fresh processes on a small package."""
 
-from nftsm.jit import invalidate_stale_caches
+import os
+import subprocess
+import sys
+import textwrap
+
+import pytest
+
+PROBE = textwrap.dedent("""
+    import sys
+    from pathlib import Path
+    sys.path.insert(0, sys.argv[1])
+    if sys.argv[2] == "stamped":
+        from nftsm.jit import stamp_caches_with_package_sources
+        stamp_caches_with_package_sources(Path(sys.argv[1]) / "probe")
+    from probe.caller import call
+    print(call())
+""")
 
 
 def _package(tmp_path):
-    package = tmp_path / "pkg"
-    (package / "sub" / "__pycache__").mkdir(parents=True)
-    (package / "a.py").write_text("x = 1\n")
-    (package / "sub" / "b.py").write_text("y = 2\n")
+    package = tmp_path / "probe"
+    package.mkdir()
+    (package / "__init__.py").write_text("")
+    (package / "callee.py").write_text("from numba import njit\n\n@njit(cache=True)\ndef value():\n    return 1.0\n")
+    (package / "caller.py").write_text("from numba import njit\nfrom probe.callee import value\n\n"
+                                       "@njit(cache=True)\ndef call():\n    return value()\n")
     return package
 
 
-def _index(package):
-    index = package / "sub" / "__pycache__" / "b.f-1.py311.nbi"
-    index.write_bytes(b"index")
-    return index
+def _run(tmp_path, mode, env):
+    done = subprocess.run([sys.executable, "-c", PROBE, str(tmp_path), mode], capture_output=True, text=True, env=env,
+                          timeout=120)
+    assert done.returncode == 0, done.stderr
+    return float(done.stdout.strip())
 
 
-def test_caches_survive_while_sources_are_unchanged(tmp_path):
+def _edit_callee(package):
+    callee = package / "callee.py"
+    callee.write_text(callee.read_text().replace("return 1.0", "return 2.0"))
+    info = callee.stat()
+    os.utime(callee, ns=(info.st_atime_ns, info.st_mtime_ns + 2_000_000_000))
+
+
+@pytest.mark.parametrize("cache_dir", [None, "numba-cache"], ids=["in-tree", "NUMBA_CACHE_DIR"])
+def test_an_edited_callee_in_another_module_is_recompiled_into_its_caller(tmp_path, cache_dir):
+    env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}
+    if cache_dir:
+        env["NUMBA_CACHE_DIR"] = str(tmp_path / cache_dir)
     package = _package(tmp_path)
-    assert invalidate_stale_caches(package)  # no stamp yet: start clean
-    index = _index(package)
-    assert not invalidate_stale_caches(package)
-    assert index.exists()
+    assert _run(tmp_path, "stamped", env) == 1.0
+    indexes = sorted((tmp_path / cache_dir if cache_dir else package).rglob("caller.call-*.nbi"))
+    assert indexes, "the caller was not cached"
+    _edit_callee(package)
+    assert _run(tmp_path, "stamped", env) == 2.0
 
 
-def test_editing_any_source_drops_every_cache_index(tmp_path):
+def test_without_the_stamp_numba_runs_the_stale_callee(tmp_path):
+    # the hazard itself, so that the test above is known to test something
+    env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}
     package = _package(tmp_path)
-    invalidate_stale_caches(package)
-    index = _index(package)
-    source = package / "a.py"  # another module than the cached function's
-    info = source.stat()
-    os.utime(source, ns=(info.st_atime_ns, info.st_mtime_ns + 1_000_000))
-    assert invalidate_stale_caches(package)
-    assert not index.exists()
-    assert not invalidate_stale_caches(package)
-
-
-def test_a_package_it_cannot_write_is_left_alone(tmp_path, monkeypatch):
-    package = _package(tmp_path)
-    index = _index(package)
-    monkeypatch.setattr("nftsm.jit.os.access", lambda path, mode: False)
-    assert not invalidate_stale_caches(package)
-    assert index.exists()
-    assert not (package / "__pycache__").exists()
+    assert _run(tmp_path, "plain", env) == 1.0
+    _edit_callee(package)
+    assert _run(tmp_path, "plain", env) == 1.0

@@ -66,3 +66,30 @@ def test_compiled_metrics_match_numpy_on_irregular_grids_and_strided_views():
     tail = grid >= grid[0] + 0.5 * (grid[-1] - grid[0])
     assert residual(grid, e) == pytest.approx(np.sqrt(np.mean(e[tail] ** 2)), rel=1e-12)
     assert math.isnan(rms(np.zeros(0)))
+
+
+def test_metrics_reject_series_of_different_lengths_naming_them():
+    with pytest.raises(ValueError, match=r"t, error must be 1-D arrays of one length; got shapes t \(10,\), error \(5,\)"):
+        iae(np.arange(10.0), np.zeros(5))
+    with pytest.raises(ValueError, match=r"tau2 \(3,\)"):
+        control_effort(np.arange(4.0), np.zeros(4), np.zeros(3))
+    with pytest.raises(ValueError, match="signal"):
+        chattering_index(np.arange(4.0), np.zeros((4, 2)))
+
+
+def test_metrics_take_lists_and_empty_series():
+    assert iae([0.0, 1.0, 2.0], [1.0, -1.0, 1.0]) == 2.0
+    assert settle_time([0.0, 1.0, 2.0], [1.0, 0.0, 0.0], 0.5) == 1.0
+    assert (iae([], []), ise([], []), itae([], [])) == (0.0, 0.0, 0.0)  # as np.trapezoid
+    assert math.isnan(residual([], []))
+
+
+def test_settle_time_does_not_count_nan_as_settled():
+    grid = np.arange(6.0)
+    assert settle_time(grid, np.array([1.0, 0.0, np.nan, 0.0, 0.0, 0.0]), 0.5) == 3.0
+    assert math.isnan(settle_time(grid, np.array([1.0, 0.0, 0.0, 0.0, 0.0, np.nan]), 0.5))
+
+
+def test_chattering_of_a_run_shorter_than_its_grid_is_nan():
+    grid = np.arange(5) * 1e-4
+    assert math.isnan(chattering_index(grid, np.ones(5), grid_step=1e-3))

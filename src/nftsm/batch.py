@@ -1,8 +1,9 @@
 """Many independent runs at once: one compiled call per chunk, parallel over robots.
 
-Each chunk is one call of :func:`nftsm.simulate.rk4_robots`, the kernel a single run also goes
-through, so a robot's result does not depend on the batch size, its place in the batch or the
-number of threads: it is bit-identical to ``simulate`` of its scenario.
+Each chunk is one call of :func:`nftsm.simulate.rk4_robots`, which runs every robot's whole
+trajectory in one ``prange`` iteration with the function a single run calls, so a robot's
+result does not depend on the batch size, its place in the batch or the number of threads:
+it is bit-identical to ``simulate`` of its scenario.
 
 :func:`simulate_metrics` is the entry point of sweeps and Monte Carlo studies.
 """

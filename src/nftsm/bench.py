@@ -53,7 +53,7 @@ def single_run(repeat: int = 5, peers: bool = True) -> dict:
 
     from nftsm.model import build_parameters, initial_state
     from nftsm.scenario import load_scenario
-    from nftsm.simulate import continuous_rate, rk4_single
+    from nftsm.simulate import continuous_rate, rk4_trajectory
 
     scenario = load_scenario("paper-sine")
     params = build_parameters(scenario)
@@ -63,9 +63,9 @@ def single_run(repeat: int = 5, peers: bool = True) -> dict:
     weights = np.empty((n_steps + 1, 2 * scenario.estimator.nodes))
 
     started = time.perf_counter()
-    _, _, final = rk4_single(params, state0, n_steps, trace, weights)
+    _, _, final = rk4_trajectory(params, state0, n_steps, trace, weights)
     first_call = time.perf_counter() - started
-    nftsm_s = _best(lambda: rk4_single(params, state0, n_steps, trace, weights), repeat)
+    nftsm_s = _best(lambda: rk4_trajectory(params, state0, n_steps, trace, weights), repeat)
     out = {"scenario": "paper-sine (20 s, dt 1 ms, RK4, continuous)", "steps": n_steps, "first_call_s": first_call,
            "nftsm_ms": nftsm_s * 1e3, "nftsm_steps_per_s": n_steps / nftsm_s}
     if not peers:
@@ -113,7 +113,10 @@ def batch_throughput(sizes=(1, 100, 1000, 10000), duration: float = 1.0) -> dict
     of :func:`nftsm.simulate.rk4_robots` on prepared arrays (the compiled batch alone);
     ``end_to_end`` times :func:`nftsm.batch.simulate_batch` from scenarios to Results (parameter
     building, chunks of :data:`nftsm.batch.CHUNK`, copying the traces out). Both use every
-    numba thread; ``per_core`` divides by their number.
+    numba thread; ``per_core`` divides the kernel rate by the threads that had a robot to run,
+    ``min(threads, N)``. The kernel call writes the full traces of all ``N`` robots (about
+    3.2 GB for N = 10000); they are written once before the timing, so page faults of first
+    touch are not timed.
     """
     import numba
 
@@ -135,8 +138,10 @@ def batch_throughput(sizes=(1, 100, 1000, 10000), duration: float = 1.0) -> dict
                      for i in range(n)]
         params = np.stack([build_parameters(s) for s in scenarios])
         states0 = np.stack([initial_state(s, p) for s, p in zip(scenarios, params)])
-        traces = np.zeros((n, n_steps + 1, L.N_SIGNALS))  # touched once here, not in the timing
-        weights = np.zeros((n, n_steps + 1, 2 * nodes))
+        traces = np.empty((n, n_steps + 1, L.N_SIGNALS))
+        weights = np.empty((n, n_steps + 1, 2 * nodes))
+        traces.fill(0.0)  # fault the pages in now, not in the timing
+        weights.fill(0.0)
         statuses = np.zeros(n, dtype=np.int64)
         final_steps = np.zeros(n, dtype=np.int64)
         final_states = np.empty_like(states0)
@@ -149,7 +154,7 @@ def batch_throughput(sizes=(1, 100, 1000, 10000), duration: float = 1.0) -> dict
         end_to_end[str(n)] = n * n_steps / (time.perf_counter() - started)
     return {"duration_s": duration, "threads": threads,
             "kernel_robot_steps_per_s": kernel,
-            "kernel_robot_steps_per_s_per_core": {n: rate / threads for n, rate in kernel.items()},
+            "kernel_robot_steps_per_s_per_core": {n: rate / min(threads, int(n)) for n, rate in kernel.items()},
             "end_to_end_robot_steps_per_s": end_to_end}
 
 

@@ -182,7 +182,8 @@ def bench(as_json: bool, quick: bool) -> None:
             click.echo(f"  {peer}: {single[peer + '_ms']:.0f} ms = {single[peer + '_ratio']:.0f}x nftsm; final difference "
                        f"pose {single[peer + '_final_pose_difference']:.2g}, speeds {single[peer + '_final_speed_difference']:.2g}")
     for n, rate in batch["kernel_robot_steps_per_s"].items():
-        click.echo(f"batch N={n}: kernel {rate / 1e6:.2f} M robot-steps/s ({rate / batch['threads'] / 1e6:.2f} M per thread), "
+        per_core = batch["kernel_robot_steps_per_s_per_core"][n]
+        click.echo(f"batch N={n}: kernel {rate / 1e6:.2f} M robot-steps/s ({per_core / 1e6:.2f} M per busy core), "
                    f"end to end {batch['end_to_end_robot_steps_per_s'][n] / 1e6:.2f} M")
 
 

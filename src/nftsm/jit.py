@@ -12,59 +12,80 @@ on the paper's closed loop those atomic operations took about 40 % of the run ti
 :func:`compiled_allocating` instead; compiling an allocating function with :func:`compiled`
 fails at compile time.
 
-Importing this module drops the package's numba caches once whenever a source file changed
-since they were written (:func:`invalidate_stale_caches`).
+Importing this module makes the package's numba caches depend on all of its sources
+(:func:`stamp_caches_with_package_sources`).
 """
 
 from __future__ import annotations
 
 import hashlib
-import os
 from pathlib import Path
 
 from numba import njit
+from numba.core import caching
 
 _OPTIONS = {"cache": True, "error_model": "numpy"}
 _PACKAGE = Path(__file__).resolve().parent
-_STAMP = "nftsm-sources.sha1"
+_DIGESTS: dict[Path, str] = {}
 
 
-def invalidate_stale_caches(package: Path = _PACKAGE) -> bool:
-    """Drop the package's numba cache indexes if any source file changed since they were written.
-
-    Numba checks a cached function against its own file only, so a caller in one module would
-    keep running a cached copy of an edited callee in another module. This compares a digest of
-    every ``.py`` file's size and modification time with the one stamped beside the caches;
-    when they differ (or there is no stamp), the ``*.nbi`` index files under ``__pycache__``
-    are removed, so everything compiles afresh once, and the new digest is stamped. Nothing
-    happens when the package directory is not writable (an installed copy, whose files change
-    together when it is reinstalled). Returns whether caches were dropped.
-    """
-    cache = package / "__pycache__"
-    sources = sorted(path for path in package.rglob("*.py") if "__pycache__" not in path.parts)
+def source_digest(package: Path) -> str:
+    """Digest of the path, size and modification time of every ``.py`` file under ``package``."""
     digest = hashlib.sha1()
-    for path in sources:
+    for path in sorted(package.rglob("*.py")):
         info = path.stat()
         digest.update(f"{path.relative_to(package)}:{info.st_size}:{info.st_mtime_ns}\n".encode())
-    stamp = digest.hexdigest()
-    marker = cache / _STAMP
-    try:
-        if marker.read_text() == stamp:
-            return False
-    except OSError:
-        pass
-    if not os.access(package, os.W_OK):
-        return False
-    for index in package.rglob("__pycache__/*.nbi"):
-        index.unlink(missing_ok=True)
-    cache.mkdir(exist_ok=True)
-    partial = cache / f"{_STAMP}.{os.getpid()}.tmp"
-    partial.write_text(stamp)
-    partial.replace(marker)
-    return True
+    return digest.hexdigest()
 
 
-invalidate_stale_caches()
+def _package_of(py_file: str) -> Path | None:
+    path = Path(py_file).resolve()
+    return next((root for root in _DIGESTS if root in path.parents), None)
+
+
+def _package_stamped(base: type) -> type:
+    """``base`` (a numba cache locator) whose source stamp also carries the package's digest."""
+
+    class PackageStamped(base):
+        @classmethod
+        def from_function(cls, py_func, py_file):
+            package = _package_of(py_file)
+            if package is None:
+                return None
+            locator = super().from_function(py_func, py_file)
+            if locator is not None:
+                locator.package_digest = _DIGESTS[package]
+            return locator
+
+        def get_source_stamp(self):
+            return super().get_source_stamp(), self.package_digest
+
+    PackageStamped.__name__ = PackageStamped.__qualname__ = f"PackageStamped{base.__name__}"
+    return PackageStamped
+
+
+_STAMPED = [_package_stamped(base) for base in
+            (caching.UserProvidedCacheLocator, caching.InTreeCacheLocator, caching.UserWideCacheLocator)]
+
+
+def stamp_caches_with_package_sources(package: Path) -> None:
+    """Make numba's caches of functions under ``package`` depend on all of its sources.
+
+    Numba checks a cached function against its own file only, so a caller in one module would
+    keep running a cached copy of an edited callee in another module. Once a package is
+    registered here, each of its cache entries carries the :func:`source_digest` the process
+    saw when it registered; an entry written under another digest is stale and recompiled,
+    wherever numba keeps the cache (``NUMBA_CACHE_DIR``, ``__pycache__`` or the user-wide
+    directory). A process started before an edit keeps its own digest, so what it compiles
+    is never taken for the edited code.
+    """
+    _DIGESTS[Path(package).resolve()] = source_digest(Path(package))
+    classes = caching.CacheImpl._locator_classes
+    if classes[:len(_STAMPED)] != _STAMPED:
+        classes[:0] = _STAMPED
+
+
+stamp_caches_with_package_sources(_PACKAGE)
 
 
 def compiled(function):

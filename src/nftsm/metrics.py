@@ -18,17 +18,32 @@ SPEED_ERRORS = ("e1", "e2")
 TORQUES = ("tau1", "tau2")
 
 
-@compiled
-def error_integrals(t, error):
+def _series(**named) -> list[np.ndarray]:
+    """The named series as 1-D float arrays of one length, or a ValueError naming them."""
+    arrays = [np.asarray(values, dtype=float) for values in named.values()]
+    shapes = [a.shape for a in arrays]
+    if any(len(shape) != 1 for shape in shapes) or len(set(shapes)) != 1:
+        listed = ", ".join(f"{name} {shape}" for name, shape in zip(named, shapes))
+        raise ValueError(f"{', '.join(named)} must be 1-D arrays of one length; got shapes {listed}")
+    return arrays
+
+
+def error_integrals(t: np.ndarray, error: np.ndarray) -> tuple[float, float, float, float]:
     r"""IAE, ISE and ITAE (trapezoidal rule) and the RMS over the samples, in one pass.
 
     Returns
     -------
     tuple of float
-        :math:`(\int |e|\,dt,\ \int e^2\,dt,\ \int t|e|\,dt,\ \sqrt{\overline{e^2}})`.
+        :math:`(\int |e|\,dt,\ \int e^2\,dt,\ \int t|e|\,dt,\ \sqrt{\overline{e^2}})`;
+        for no samples the integrals are 0 and the RMS is NaN.
     """
+    return _error_integrals(*_series(t=t, error=error))
+
+
+@compiled
+def _error_integrals(t, error):
     if t.shape[0] == 0:
-        return math.nan, math.nan, math.nan, math.nan
+        return 0.0, 0.0, 0.0, math.nan
     absolute = 0.0
     squared = 0.0
     timed = 0.0
@@ -61,9 +76,9 @@ def itae(t: np.ndarray, error: np.ndarray) -> float:
 
 
 def rms(error: np.ndarray) -> float:
-    """Root mean square over the samples."""
-    error = np.asarray(error, dtype=float)
-    return error_integrals(np.zeros(error.shape[0]), error)[3]
+    """Root mean square over the samples (of any shape); NaN for none."""
+    error = np.asarray(error, dtype=float).ravel()
+    return _error_integrals(np.zeros(error.shape[0]), error)[3]
 
 
 @compiled
@@ -77,10 +92,12 @@ def _last_outside(error, tolerance):
 def settle_time(t: np.ndarray, error: np.ndarray, tolerance: float) -> float:
     """First time after which ``|error|`` stays below ``tolerance``; ``nan`` if it never does.
 
-    Returns ``t[0]`` when the error is inside the band throughout.
+    Returns ``t[0]`` when the error is inside the band throughout. A NaN sample is not inside
+    the band: the error has not settled before it.
     """
     if not tolerance > 0:
         raise ValueError(f"tolerance must be > 0; got {tolerance!r}")
+    t, error = _series(t=t, error=error)
     last = _last_outside(error, float(tolerance))
     if last < 0:
         return float(t[0])
@@ -97,7 +114,7 @@ def _effort(t, tau1, tau2):
 
 def control_effort(t: np.ndarray, tau1: np.ndarray, tau2: np.ndarray) -> float:
     r"""Control effort :math:`\int (\tau_1^2 + \tau_2^2)\,dt` (N^2 m^2 s), trapezoidal rule."""
-    return _effort(t, tau1, tau2)
+    return _effort(*_series(t=t, tau1=tau1, tau2=tau2))
 
 
 def resample_step(t: np.ndarray, grid_step: float) -> np.ndarray:
@@ -129,9 +146,12 @@ def chattering_index(t: np.ndarray, signal: np.ndarray, grid_step: float = 1e-3)
     float
         Units of the signal per second.
     """
+    t, signal = _series(t=t, signal=signal)
     index = resample_step(t, grid_step)
+    if index.size < 2:  # shorter than one grid step: no variation to measure
+        return math.nan
     duration = float(t[index[-1]] - t[index[0]])
-    return _total_variation(signal, int(index[1] - index[0]) if index.size > 1 else 1) / duration
+    return _total_variation(signal, int(index[1] - index[0])) / duration
 
 
 @compiled
@@ -144,6 +164,9 @@ def _total_variation(signal, stride):
 
 def residual(t: np.ndarray, error: np.ndarray, fraction: float = 0.5) -> float:
     """RMS of ``error`` over the last ``fraction`` of the run (steady-state size)."""
+    t, error = _series(t=t, error=error)
+    if t.size == 0:
+        return math.nan
     start = t[0] + (1.0 - fraction) * (t[-1] - t[0])
     return _tail_rms(t, error, start)
 

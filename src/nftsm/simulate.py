@@ -208,11 +208,12 @@ def _integrate(params, state, n_steps, trace, weight_trace, stages, signals, con
 def rk4_robots(params, states0, n_steps, traces, weight_traces, statuses, final_steps, final_states):
     """Integrate ``N`` robots with :func:`rk4_trajectory`, one whole trajectory per parallel iteration.
 
-    This is the only entry to the fixed-step kernel: a single run is a batch of one. Numba
-    re-optimises a callee inside each caller, and a parallel caller's copy was seen to round
-    differently from a serial one by an ulp; with one entry, every robot runs the same machine
-    code whatever the batch size, its place in the batch or the number of threads, so its
-    result is bit-identical (PERFORMANCE_NOTES: parallelise over robots, not time steps).
+    Each robot's whole trajectory runs in one ``prange`` iteration with the function a single
+    run calls, so its result does not depend on the batch size, its place in the batch or the
+    number of threads: it is bit-identical to :func:`simulate` of its scenario (tested;
+    PERFORMANCE_NOTES: parallelise over robots, not time steps). Single runs call
+    :func:`rk4_trajectory` directly, so a process that only simulates single runs never
+    starts numba's thread pool (OpenMP forbids ``fork`` after it started).
 
     Parameters
     ----------
@@ -234,15 +235,6 @@ def rk4_robots(params, states0, n_steps, traces, weight_traces, statuses, final_
         statuses[i] = status
         final_steps[i] = step
         final_states[i, :] = state
-
-
-def rk4_single(params: np.ndarray, state0: np.ndarray, n_steps: int, trace: np.ndarray, weight_trace: np.ndarray):
-    """One robot through :func:`rk4_robots` (a batch of one): ``(status, step, final_state)``."""
-    statuses = np.zeros(1, dtype=np.int64)
-    final_steps = np.zeros(1, dtype=np.int64)
-    final_states = np.empty((1, state0.shape[0]))
-    rk4_robots(params[None], state0[None], n_steps, trace[None], weight_trace[None], statuses, final_steps, final_states)
-    return int(statuses[0]), int(final_steps[0]), final_states[0]
 
 
 @compiled_allocating
@@ -330,7 +322,7 @@ def simulate(scenario: Scenario | str, overrides: dict | list[str] | None = None
     weight_trace = np.empty((n_steps + 1, 2 * nodes))
     started = time.perf_counter()
     if sim.method == "rk4":
-        status, step, state = rk4_single(params, state0, n_steps, trace, weight_trace)
+        status, step, state = rk4_trajectory(params, state0, n_steps, trace, weight_trace)
         _raise_for_status(status, step * sim.dt, state, scenario)
     else:
         _solve_ivp(scenario, params, state0, trace, weight_trace)
