@@ -480,6 +480,17 @@ def test_two_dask_workers_give_the_same_table_even_when_a_worker_is_killed(clust
 
 
 @needs_dask
+def test_tasks_in_a_dask_worker_use_the_workers_threads_not_every_core(cluster):
+    from distributed import Client
+
+    from nftsm.sweep import _dask_worker_threads
+
+    assert _dask_worker_threads() is None  # not in a worker: numba's default
+    with Client(cluster.scheduler_address) as client:
+        assert client.submit(_dask_worker_threads, pure=False).result() == 1
+
+
+@needs_dask
 def test_workers_option_starts_a_local_cluster(tmp_path, mc_file, clean_mc):
     result = CliRunner().invoke(main, ["sweep", str(mc_file), "--out", str(tmp_path / "w"), "--workers", "2", "--chunk-size", "6", "--quiet", "--no-figures"])
     assert result.exit_code == 0, result.output

@@ -1094,7 +1094,9 @@ def _plan_hash(spec: SweepSpec, base: Scenario) -> str:
 def run_chunk(base: dict[str, Any], overrides: Sequence[dict[str, Any]]) -> list[dict[str, float]]:
     """Metrics of one chunk of runs: one :func:`~nftsm.batch.simulate_metrics` call.
 
-    This is the task a Dask worker executes; it depends only on its arguments.
+    This is the task a Dask worker executes; it depends only on its arguments. Inside a Dask
+    worker the compiled batch uses as many threads as the worker has (one per worker in the
+    ``--workers`` LocalCluster), so workers sharing a machine do not oversubscribe its cores.
 
     Parameters
     ----------
@@ -1112,7 +1114,19 @@ def run_chunk(base: dict[str, Any], overrides: Sequence[dict[str, Any]]) -> list
     from nftsm.scenario import scenario_from_dict
 
     scenario = scenario_from_dict(base)
-    return simulate_metrics([scenario.with_overrides(item) for item in overrides])
+    return simulate_metrics([scenario.with_overrides(item) for item in overrides], threads=_dask_worker_threads())
+
+
+def _dask_worker_threads() -> int | None:
+    """Threads of the Dask worker running this task, or ``None`` outside a worker."""
+    try:
+        from distributed import get_worker
+
+        worker = get_worker()
+    except (ImportError, ValueError):
+        return None
+    state = getattr(worker, "state", worker)
+    return int(getattr(state, "nthreads", 0)) or None
 
 
 def add_derived_metrics(row: dict[str, float]) -> dict[str, float]:
