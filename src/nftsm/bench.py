@@ -148,7 +148,7 @@ def batch_throughput(sizes=(1, 100, 1000, 10000), duration: float = 1.0) -> dict
         elapsed = _best(lambda: rk4_robots(params, states0, n_steps, traces, weights, statuses, final_steps, final_states),
                         3 if n <= 1000 else 1)
         kernel[str(n)] = n * n_steps / elapsed
-        del traces, weights
+        traces = weights = None  # free them before the end-to-end run
         started = time.perf_counter()
         simulate_batch(scenarios)
         end_to_end[str(n)] = n * n_steps / (time.perf_counter() - started)

@@ -11,7 +11,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from nftsm.jit import compiled
 
 from nftsm import layout as L
 from nftsm.control.baselines import (
@@ -27,6 +26,7 @@ from nftsm.control.kinematic import backstepping_velocity, backstepping_velocity
 from nftsm.control.nftsm import nftsm_reaching_law
 from nftsm.control.rbf import rbf_estimate_and_rate
 from nftsm.disturbances import disturbance_torque
+from nftsm.jit import compiled
 from nftsm.references import SPLINE, reference_sample, spline_sample
 from nftsm.robot import (
     disturbance_acceleration,

@@ -30,9 +30,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from nftsm.jit import compiled
 
 from nftsm import layout as L
+from nftsm.jit import compiled
 
 
 @compiled

@@ -41,6 +41,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+
 from nftsm.jit import compiled
 
 LINE = 0

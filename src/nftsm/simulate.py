@@ -20,7 +20,6 @@ import numpy as np
 from numba import njit, prange
 
 from nftsm import layout as L
-from nftsm.jit import compiled, compiled_allocating
 from nftsm.closed_loop import (
     closed_loop_rate,
     closed_loop_rate_given,
@@ -32,6 +31,7 @@ from nftsm.closed_loop import (
     sample_control,
     start_sensor_noise,
 )
+from nftsm.jit import compiled, compiled_allocating
 from nftsm.model import build_parameters, initial_state
 from nftsm.result import Result, package_versions
 from nftsm.scenario import Scenario, load_scenario
@@ -115,7 +115,7 @@ def _integrate(params, state, n_steps, trace, weight_trace, stages, signals, con
     """The loop of :func:`rk4_trajectory` on caller-owned work arrays (no allocation).
 
     ``stages`` holds the stage state and ``k1..k4`` (shape ``(5, n)``); ``signals`` the record
-    and a scratch buffer (shape ``(2, SIGNAL_BUFFER)``); ``controller_rate`` the rate of the
+    and a scratch buffer (shape ``(2, SIGNAL_BUFFER)``, zeroed); ``controller_rate`` the rate of the
     controller's state at the last sample (sampled control). ``state`` is advanced in place.
     Returns ``(status, step)``.
     """
@@ -134,9 +134,6 @@ def _integrate(params, state, n_steps, trace, weight_trace, stages, signals, con
     k4 = stages[4]
     record = signals[0]
     scratch = signals[1]
-    for i in range(scratch.shape[0]):
-        record[i] = 0.0
-        scratch[i] = 0.0
     start_sensor_noise(params)
     samples_taken = 0
     u1 = 0.0

@@ -16,9 +16,8 @@ from __future__ import annotations
 
 import math
 
-from nftsm.jit import compiled
-
 from nftsm import layout as L
+from nftsm.jit import compiled
 from nftsm.powers import sig_power
 
 

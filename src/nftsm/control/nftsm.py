@@ -11,7 +11,6 @@ surface is still computed for reporting.
 from __future__ import annotations
 
 from nftsm.jit import compiled
-
 from nftsm.powers import sig_power
 
 
