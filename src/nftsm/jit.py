@@ -64,8 +64,13 @@ def _package_stamped(base: type) -> type:
     return PackageStamped
 
 
-_STAMPED = [_package_stamped(base) for base in
-            (caching.UserProvidedCacheLocator, caching.InTreeCacheLocator, caching.UserWideCacheLocator)]
+def _numba_locator(name: str) -> type:
+    """A numba cache locator class (public since numba 0.68, underscored before)."""
+    return getattr(caching, name, None) or getattr(caching, f"_{name}")
+
+
+_STAMPED = [_package_stamped(_numba_locator(name))
+            for name in ("UserProvidedCacheLocator", "InTreeCacheLocator", "UserWideCacheLocator")]
 
 
 def stamp_caches_with_package_sources(package: Path) -> None:
