@@ -7,7 +7,7 @@ Ratios are measured in one process on the same right-hand side; the machine is p
 import json
 import sys
 
-from nftsm.bench import run_all
+from nftsm.studies.bench import run_all
 
 if __name__ == "__main__":
     print(json.dumps(run_all(quick="--quick" in sys.argv), indent=2))

@@ -2,10 +2,10 @@ import functools
 
 import pytest
 
-from nftsm.simulate import simulate
+from nftsm.simulation.single import simulate
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _cached(name: str, overrides: tuple[tuple[str, object], ...]):
     return simulate(name, {k: list(v) if isinstance(v, tuple) else v for k, v in overrides})
 

@@ -1,17 +1,17 @@
-"""Animation of a run (nftsm.animate): frame times, the written GIF/MP4, errors, atomic writing."""
+"""Animation of a run (nftsm.outputs.animate): frame times, the written GIF/MP4, errors, atomic writing."""
 
 import math
 import re
 import shutil
-import sys
 import subprocess
+import sys
 
 import matplotlib
 import numpy as np
 import pytest
 from PIL import Image
 
-from nftsm import animate as A
+from nftsm.outputs import animate as A
 
 SHORT = {"simulation.duration": 2.0}
 DPI = 40  # 400 x 225 pixels: fast, and still large enough to find the robot

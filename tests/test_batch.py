@@ -1,9 +1,10 @@
 import numpy as np
 import pytest
 
-from nftsm.batch import simulate_batch, simulate_metrics
-from nftsm.scenario import load_scenario
-from nftsm.simulate import SimulationDiverged, simulate
+from nftsm.errors import SimulationDiverged
+from nftsm.scenario.schema import load_scenario
+from nftsm.simulation.batch import simulate_batch, simulate_metrics
+from nftsm.simulation.single import simulate
 
 
 @pytest.fixture(scope="module")

@@ -1,5 +1,5 @@
-from nftsm.bench import machine, single_run
-from nftsm.scenario import load_scenario
+from nftsm.scenario.schema import load_scenario
+from nftsm.studies.bench import machine, single_run
 
 
 def test_machine_description_names_cpu_and_cores():
@@ -15,7 +15,7 @@ def test_single_run_benchmark_reports_time_and_rate():
 
 
 def test_batch_benchmark_reports_kernel_and_end_to_end_rates_per_size():
-    from nftsm.bench import batch_throughput
+    from nftsm.studies.bench import batch_throughput
 
     report = batch_throughput(sizes=(1, 3), duration=0.05)
     assert set(report["kernel_robot_steps_per_s"]) == {"1", "3"} == set(report["end_to_end_robot_steps_per_s"])

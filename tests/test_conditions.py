@@ -1,13 +1,13 @@
 import numpy as np
 import pytest
 
-from nftsm import layout as L
-from nftsm.closed_loop import disturbance_at
-from nftsm.model import build_parameters
-from nftsm.references import spline_sample
-from nftsm.robot import disturbance_acceleration
-from nftsm.scenario import ScenarioError, load_scenario
-from nftsm.simulate import simulate
+from nftsm.dynamics.references import spline_sample
+from nftsm.dynamics.robot import disturbance_acceleration
+from nftsm.kernel import layout as L
+from nftsm.kernel.closed_loop import disturbance_at
+from nftsm.kernel.lowering import build_parameters
+from nftsm.scenario.schema import ScenarioError, load_scenario
+from nftsm.simulation.single import simulate
 
 SAMPLED = {"simulation.control": "sampled"}
 

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from nftsm.docgen import PAGES
+from nftsm.outputs.docgen import PAGES
 
 ROOT = Path(__file__).resolve().parents[1]
 DOCS = ROOT / "docs"
@@ -17,7 +17,7 @@ DOCS = ROOT / "docs"
 
 @pytest.mark.parametrize("name", sorted(PAGES))
 def test_generated_page_is_up_to_date(name):
-    assert (DOCS / name).read_text() == PAGES[name](), f"run: python -m nftsm.docgen docs ({name} is stale)"
+    assert (DOCS / name).read_text() == PAGES[name](), f"run: python -m nftsm.outputs.docgen docs ({name} is stale)"
 
 
 def test_theory_page_names_only_functions_that_exist():
@@ -31,7 +31,7 @@ def test_theory_page_names_only_functions_that_exist():
 def test_report_is_self_contained(tmp_path):
     from click.testing import CliRunner
 
-    from nftsm.cli import main
+    from nftsm.cli.main import main
 
     runner = CliRunner()
     assert runner.invoke(main, ["run", "paper-sine", "--set", "simulation.duration=2", "--out", str(tmp_path / "r")]).exit_code == 0

@@ -8,7 +8,7 @@ import pytest
 
 import nftsm
 
-OPTIONAL = {"nftsm.mujoco_plant", "nftsm.export_mcap", "nftsm.dask_backend"}
+OPTIONAL = {"nftsm.simulation.mujoco", "nftsm.outputs.mcap", "nftsm.dask_backend"}
 MODULES = sorted(
     m.name for m in pkgutil.walk_packages(nftsm.__path__, "nftsm.") if m.name not in OPTIONAL
 )

@@ -20,9 +20,9 @@ pytest.importorskip("mcap_ros2")
 from mcap.reader import NonSeekingReader, make_reader  # noqa: E402
 from mcap_ros2.decoder import DecoderFactory  # noqa: E402
 
-from nftsm import export_mcap as em  # noqa: E402
-from nftsm.export_mcap import ExportSummary, export_mcap  # noqa: E402
-from nftsm.scenario import load_scenario  # noqa: E402
+from nftsm.outputs import mcap as em  # noqa: E402
+from nftsm.outputs.mcap import ExportSummary, export_mcap  # noqa: E402
+from nftsm.scenario.schema import load_scenario  # noqa: E402
 
 TOL = 1e-12
 EVERY = 10
@@ -31,7 +31,7 @@ EVERY = 10
 @pytest.fixture(scope="module")
 def result():
     """A 2 s paper-sine run: 2001 samples at 1 kHz."""
-    from nftsm.simulate import simulate
+    from nftsm.simulation.single import simulate
 
     return simulate("paper-sine", {"simulation.duration": 2.0})
 
@@ -345,7 +345,7 @@ def test_module_imports_without_mcap(monkeypatch):
     import nftsm
 
     _hide_mcap(monkeypatch)
-    monkeypatch.setattr(nftsm, "export_mcap", em)  # restored after the fresh import below
-    monkeypatch.delitem(sys.modules, "nftsm.export_mcap")
-    module = importlib.import_module("nftsm.export_mcap")
+    monkeypatch.setattr(nftsm.outputs, "mcap", em)  # restored after the fresh import below
+    monkeypatch.delitem(sys.modules, "nftsm.outputs.mcap")
+    module = importlib.import_module("nftsm.outputs.mcap")
     assert module.SCHEMAS["nav_msgs/msg/Odometry"] == em.ODOMETRY_DEFINITION

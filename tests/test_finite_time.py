@@ -1,4 +1,4 @@
-"""Tests for nftsm.finite_time: settling time of eq (17) and the printed eq (18).
+"""Tests for nftsm.dynamics.finite_time: settling time of eq (17) and the printed eq (18).
 
 Every expected value is computed here independently of the code under test (elementary
 formulas, incomplete beta functions, power series, Gamma functions, ODE integration,
@@ -17,7 +17,7 @@ from hypothesis import strategies as st
 from scipy import integrate, special
 
 from nftsm.control.nftsm import nftsm_reaching_law
-from nftsm.finite_time import (
+from nftsm.dynamics.finite_time import (
     SettleTimes,
     settle_time_closed_form,
     settle_time_paper_eq18,

@@ -3,9 +3,9 @@ import pytest
 
 control = pytest.importorskip("control")
 
-from nftsm.interop import closed_loop_system, plant_system  # noqa: E402
-from nftsm.scenario import load_scenario  # noqa: E402
-from nftsm.simulate import simulate  # noqa: E402
+from nftsm.scenario.schema import load_scenario  # noqa: E402
+from nftsm.simulation.interop import closed_loop_system, plant_system  # noqa: E402
+from nftsm.simulation.single import simulate  # noqa: E402
 
 SHORT = {"simulation.duration": 2.0, "disturbance.kind": "paper"}
 

@@ -1,4 +1,4 @@
-"""numba checks a cached function against its own file only; nftsm.jit makes the package's caches
+"""numba checks a cached function against its own file only; nftsm.kernel.jit makes the package's caches
 depend on all of its sources. Checked end to end in fresh processes on a small package."""
 
 import os
@@ -13,7 +13,7 @@ PROBE = textwrap.dedent("""
     from pathlib import Path
     sys.path.insert(0, sys.argv[1])
     if sys.argv[2] == "stamped":
-        from nftsm.jit import stamp_caches_with_package_sources
+        from nftsm.kernel.jit import stamp_caches_with_package_sources
         stamp_caches_with_package_sources(Path(sys.argv[1]) / "probe")
     from probe.caller import call
     print(call())

@@ -4,9 +4,10 @@ import numpy as np
 import pytest
 
 from nftsm.control.baselines import switching, terminal_acceleration
-from nftsm import layout as L
+from nftsm.errors import SingularControl
+from nftsm.kernel import layout as L
 from nftsm.metrics import chattering_index, residual
-from nftsm.simulate import SingularControl, simulate
+from nftsm.simulation.single import simulate
 
 SAMPLED = {"simulation.control": "sampled"}
 DISTURBED = {"disturbance.kind": "paper", **SAMPLED}

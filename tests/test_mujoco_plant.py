@@ -1,7 +1,7 @@
 """The MuJoCo plant (optional extra): model, labelling, agreement with the ideal reduced model.
 
 Measured numbers behind the tolerances are in the module docstring of
-``nftsm.mujoco_plant`` and in the notes that came with it: over the paper-sine scenario, with
+``nftsm.simulation.mujoco`` and in the notes that came with it: over the paper-sine scenario, with
 slip made negligible (friction (5, 0, 0)), MuJoCo and the ideal sampled model differ by at most
 2.7e-4 m in x, 4.8e-4 m in y, 3.6e-4 rad in theta and 6.8e-4 rad/s in w (20 s, with or without
 the disturbance; 8 s gives the same maxima). The tolerances below are 2e-3 (pose) and 3e-3 (w):
@@ -22,11 +22,12 @@ import pytest
 
 mujoco = pytest.importorskip("mujoco")
 
-import nftsm.mujoco_plant as mp  # noqa: E402
-from nftsm import layout as L  # noqa: E402
+import nftsm.simulation.mujoco as mp  # noqa: E402
+from nftsm.errors import SimulationDiverged  # noqa: E402
+from nftsm.kernel import layout as L  # noqa: E402
 from nftsm.result import Result  # noqa: E402
-from nftsm.scenario import RobotSettings, load_scenario  # noqa: E402
-from nftsm.simulate import SimulationDiverged, simulate  # noqa: E402
+from nftsm.scenario.schema import RobotSettings, load_scenario  # noqa: E402
+from nftsm.simulation.single import simulate  # noqa: E402
 
 NO_SLIP = {"friction": (5.0, 0.0, 0.0)}
 POSE_TOLERANCE = 2e-3
@@ -41,12 +42,12 @@ def _scenario(disturbance: str = "none", **overrides):
     )
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _ideal(disturbance: str):
     return simulate(_scenario(disturbance))
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _mujoco(disturbance: str, no_slip: bool):
     return mp.simulate_mujoco(_scenario(disturbance), **(NO_SLIP if no_slip else {}))
 
@@ -70,8 +71,8 @@ sys.meta_path.insert(0, Block())
 import nftsm
 if {package_dir!r} not in nftsm.__path__:
     nftsm.__path__.insert(0, {package_dir!r})
-import nftsm.mujoco_plant as mp
-from nftsm.scenario import RobotSettings
+import nftsm.simulation.mujoco as mp
+from nftsm.scenario.schema import RobotSettings
 assert "mujoco" not in sys.modules
 xml = mp.build_mjcf(RobotSettings(), validate=False)
 assert "<motor" in xml
@@ -277,15 +278,15 @@ def test_divergence_is_reported_with_time_and_state():
 
 
 def test_non_finite_torques_stop_the_run(monkeypatch):
-    import nftsm.closed_loop
+    import nftsm.kernel.closed_loop
 
-    real = nftsm.closed_loop.sample_control
+    real = nftsm.kernel.closed_loop.sample_control
 
     def broken(t, *args):
         tau1, tau2, c1, c2, event = real(t, *args)
         return (float("nan"), tau2, c1, c2, event) if t >= 0.05 else (tau1, tau2, c1, c2, event)
 
-    monkeypatch.setattr(nftsm.closed_loop, "sample_control", broken)
+    monkeypatch.setattr(nftsm.kernel.closed_loop, "sample_control", broken)
     with pytest.raises(SimulationDiverged, match="non-finite torques") as caught:
         mp.simulate_mujoco(load_scenario("paper-sine", {"simulation.duration": 0.2}))
     assert caught.value.time == pytest.approx(0.05)
@@ -300,8 +301,8 @@ def test_plant_kind_of_the_scenario_does_not_matter():
 
 
 def test_scenario_plant_field_selects_mujoco_in_simulate_and_compare():
-    from nftsm.compare import compare
-    from nftsm.simulate import simulate
+    from nftsm.simulation.single import simulate
+    from nftsm.studies.compare import compare
 
     scenario = load_scenario("paper-sine", {"robot.plant": "mujoco", "simulation.control": "sampled", "simulation.duration": 1.0})
     result = simulate(scenario)

@@ -1,9 +1,10 @@
 import math
 
 import numpy as np
-from hypothesis import given, strategies as st
+from hypothesis import given
+from hypothesis import strategies as st
 
-from nftsm.powers import sig_power
+from nftsm.dynamics.powers import sig_power
 
 odd_ratios = st.tuples(st.sampled_from([1, 3, 5, 7, 9, 11]), st.sampled_from([1, 3, 5, 7, 9, 11]))
 

@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from nftsm.references import KIND_CODES, sample_reference
+from nftsm.dynamics.references import KIND_CODES, sample_reference
 
 PARAMS = {
     "line": dict(speed=1.3, heading=0.4),

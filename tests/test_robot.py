@@ -2,9 +2,10 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given, strategies as st
+from hypothesis import given
+from hypothesis import strategies as st
 
-from nftsm.robot import (
+from nftsm.dynamics.robot import (
     disturbance_acceleration,
     full_model_acceleration,
     pose_error,

@@ -1,8 +1,9 @@
 import tomllib
 
+import pydantic
 import pytest
 
-from nftsm.scenario import Scenario, ScenarioError, list_scenarios, load_scenario, parse_override
+from nftsm.scenario.schema import Scenario, ScenarioError, list_scenarios, load_scenario, parse_override
 
 BAD_FIELDS = [
     ({"controller.p": 6}, r"p must be a positive odd integer; got p=6"),
@@ -87,6 +88,6 @@ def test_unknown_scenario_name_lists_the_shipped_ones():
 
 def test_scenarios_are_frozen():
     s = load_scenario("paper-sine")
-    with pytest.raises(Exception):
+    with pytest.raises(pydantic.ValidationError, match="frozen"):
         s.robot.m = 2.0
     assert isinstance(s, Scenario)

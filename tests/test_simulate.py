@@ -2,10 +2,11 @@
 import numpy as np
 import pytest
 
-from nftsm.finite_time import settle_time_quadrature
+from nftsm.dynamics.finite_time import settle_time_quadrature
+from nftsm.errors import SimulationDiverged
 from nftsm.metrics import chattering_index
-from nftsm.scenario import load_scenario
-from nftsm.simulate import SimulationDiverged, simulate
+from nftsm.scenario.schema import load_scenario
+from nftsm.simulation.single import simulate
 
 PAPER_EXPONENTS = dict(alpha=1.0, beta=1.0, p=7, q=5, g=1, h=3)
 PURE = {"estimator.kind": "none"}

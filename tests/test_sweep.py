@@ -19,8 +19,8 @@ from click.testing import CliRunner
 pa = pytest.importorskip("pyarrow")
 pq = pytest.importorskip("pyarrow.parquet")
 
-from nftsm.cli import main  # noqa: E402
-from nftsm.sweep import (  # noqa: E402
+from nftsm.cli.main import main  # noqa: E402
+from nftsm.studies.sweep import (  # noqa: E402
     SweepError,
     SweepInterrupted,
     build_plan,
@@ -398,7 +398,7 @@ def test_resume_after_the_process_is_killed_loses_and_repeats_nothing(tmp_path):
     sweep_file = tmp_path / "long.toml"
     sweep_file.write_text(MC_TOML.replace("n = 24", "n = 240"))
     out = tmp_path / "killed"
-    command = [sys.executable, "-m", "nftsm.cli", "sweep", str(sweep_file), "--out", str(out), "--chunk-size", "10", "--quiet", "--no-figures"]
+    command = [sys.executable, "-m", "nftsm.cli.main", "sweep", str(sweep_file), "--out", str(out), "--chunk-size", "10", "--quiet", "--no-figures"]
     process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     deadline = time.monotonic() + 60
     parts = out / "parts"
@@ -483,7 +483,7 @@ def test_two_dask_workers_give_the_same_table_even_when_a_worker_is_killed(clust
 def test_tasks_in_a_dask_worker_use_the_workers_threads_not_every_core(cluster):
     from distributed import Client
 
-    from nftsm.sweep import _dask_worker_threads
+    from nftsm.studies.sweep import _dask_worker_threads
 
     assert _dask_worker_threads() is None  # not in a worker: numba's default
     with Client(cluster.scheduler_address) as client:

@@ -6,13 +6,13 @@ import math
 import pytest
 from click.testing import CliRunner
 
-from nftsm.scenario import load_scenario
-from nftsm.tune import Constraint, TuneError, default_conditions, parse_constraint, search_params
+from nftsm.scenario.schema import load_scenario
+from nftsm.studies.tune import Constraint, TuneError, default_conditions, parse_constraint, search_params
 
 optuna = pytest.importorskip("optuna")
 
-from nftsm.cli import main  # noqa: E402
-from nftsm.tune import tune_gains  # noqa: E402
+from nftsm.cli.main import main  # noqa: E402
+from nftsm.studies.tune import tune_gains  # noqa: E402
 
 SHORT = ["simulation.duration=2"]
 

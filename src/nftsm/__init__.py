@@ -1,7 +1,8 @@
 """nftsm: finite-time trajectory tracking control of wheeled mobile robots.
 
 The public API is loaded lazily, so ``import nftsm`` (and ``nftsm --help``) stays fast and
-nothing is compiled at import.
+nothing is compiled at import. A name, once loaded, is bound in this module, so it stays what
+it is however often it is used (no public name is also the name of a subpackage).
 """
 
 from __future__ import annotations
@@ -11,31 +12,38 @@ import importlib
 __version__ = "0.1.0"
 
 _EXPORTS = {
-    "Scenario": "nftsm.scenario",
-    "ScenarioError": "nftsm.scenario",
-    "load_scenario": "nftsm.scenario",
-    "list_scenarios": "nftsm.scenario",
-    "simulate": "nftsm.simulate",
-    "SimulationDiverged": "nftsm.simulate",
+    "Scenario": "nftsm.scenario.schema",
+    "ScenarioError": "nftsm.errors",
+    "load_scenario": "nftsm.scenario.schema",
+    "list_scenarios": "nftsm.scenario.schema",
+    "simulate": "nftsm.simulation.single",
+    "NftsmError": "nftsm.errors",
+    "SimulationDiverged": "nftsm.errors",
+    "SingularControl": "nftsm.errors",
     "Result": "nftsm.result",
     "summary_metrics": "nftsm.metrics",
-    "settle_times": "nftsm.finite_time",
-    "SettleTimes": "nftsm.finite_time",
-    "reproduce_paper": "nftsm.paper",
-    "simulate_batch": "nftsm.batch",
-    "simulate_metrics": "nftsm.batch",
-    "compare": "nftsm.compare",
-    "SingularControl": "nftsm.simulate",
-    "plots": None,
+    "settle_times": "nftsm.dynamics.finite_time",
+    "SettleTimes": "nftsm.dynamics.finite_time",
+    "reproduce_paper": "nftsm.studies.paper",
+    "simulate_batch": "nftsm.simulation.batch",
+    "simulate_metrics": "nftsm.simulation.batch",
+    "compare": "nftsm.studies.compare",
 }
+_MODULES = {"plots": "nftsm.outputs.plots"}
 
-__all__ = sorted(_EXPORTS)
+__all__ = sorted([*_EXPORTS, *_MODULES])
 
 
 def __getattr__(name: str):
-    if name not in _EXPORTS:
+    if name in _MODULES:
+        value = importlib.import_module(_MODULES[name])
+    elif name in _EXPORTS:
+        value = getattr(importlib.import_module(_EXPORTS[name]), name)
+    else:
         raise AttributeError(f"module 'nftsm' has no attribute {name!r}")
-    module = _EXPORTS[name]
-    if module is None:
-        return importlib.import_module(f"nftsm.{name}")
-    return getattr(importlib.import_module(module), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted({*globals(), *__all__})

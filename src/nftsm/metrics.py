@@ -11,7 +11,7 @@ import math
 
 import numpy as np
 
-from nftsm.jit import compiled
+from nftsm.kernel.jit import compiled
 
 POSE_ERRORS = ("x_e", "y_e", "theta_e")
 SPEED_ERRORS = ("e1", "e2")

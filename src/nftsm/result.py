@@ -1,6 +1,6 @@
 """Result of one simulation: named time series, the scenario that made them, provenance.
 
-A Result is data only; metrics (:mod:`nftsm.metrics`) and figures (:mod:`nftsm.plots`) are
+A Result is data only; metrics (:mod:`nftsm.metrics`) and figures (:mod:`nftsm.outputs.plots`) are
 functions of it. It saves to and loads from a folder of plain files: ``timeseries.csv``,
 ``scenario.toml`` and ``provenance.json``, each written atomically.
 """
@@ -16,8 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from nftsm.scenario import Scenario, load_scenario
-
+from nftsm.scenario.schema import Scenario, load_scenario
 
 CORE_PACKAGES = ("nftsm", "numpy", "scipy", "numba")
 
@@ -120,7 +119,7 @@ class Result:
         return folder
 
     @classmethod
-    def load(cls, folder: str | Path) -> "Result":
+    def load(cls, folder: str | Path) -> Result:
         """Read a folder written by :meth:`save` (bit-exact round trip)."""
         folder = Path(folder)
         scenario = load_scenario(folder / "scenario.toml")

@@ -16,9 +16,9 @@ from __future__ import annotations
 
 import math
 
-from nftsm import layout as L
-from nftsm.jit import compiled
-from nftsm.powers import sig_power
+from nftsm.dynamics.powers import sig_power
+from nftsm.kernel import layout as L
+from nftsm.kernel.jit import compiled
 
 
 @compiled

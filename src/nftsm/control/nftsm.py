@@ -10,8 +10,8 @@ surface is still computed for reporting.
 
 from __future__ import annotations
 
-from nftsm.jit import compiled
-from nftsm.powers import sig_power
+from nftsm.dynamics.powers import sig_power
+from nftsm.kernel.jit import compiled
 
 
 @compiled

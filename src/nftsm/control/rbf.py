@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import math
 
-from nftsm.jit import compiled
+from nftsm.kernel.jit import compiled
 
 GAUSSIAN = 0
 LITERAL = 1

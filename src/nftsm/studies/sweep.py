@@ -2,7 +2,7 @@
 
 A *sweep file* (TOML) names a base scenario and the scenario fields to vary. Every run is the
 base scenario plus dotted-key overrides; its row (run index, the values varied, and every metric
-of :func:`nftsm.batch.simulate_metrics`) goes into a Parquet table.
+of :func:`nftsm.simulation.batch.simulate_metrics`) goes into a Parquet table.
 
 Sweep file
 ----------
@@ -91,7 +91,8 @@ from typing import Any, Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
-from nftsm.scenario import Scenario, ScenarioError, format_validation_error, list_scenarios, load_scenario, parse_override
+from nftsm.errors import SweepError, SweepInterrupted
+from nftsm.scenario.schema import Scenario, ScenarioError, format_validation_error, list_scenarios, load_scenario, parse_override
 
 FORMAT_VERSION = 1
 DEFAULT_CHUNK_SIZE = 100
@@ -127,14 +128,6 @@ INDEX_COLUMNS = ("run", "grid_point", "sample")
 _KEY_PATTERN = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*(\.[A-Za-z_][A-Za-z0-9_]*)*$")
 _PART_PATTERN = re.compile(r"^runs-(\d+)-(\d+)\.parquet$")
 _SALT = {"random": 1, "monte_carlo": 2, "latin_hypercube": 3}
-
-
-class SweepError(ScenarioError):
-    """A sweep file, a sweep output folder or a sweep option is invalid; the message says why."""
-
-
-class SweepInterrupted(SweepError):
-    """The sweep stopped early (Ctrl-C); finished chunks are kept for ``resume``."""
 
 
 # --------------------------------------------------------------------------------------------
@@ -642,7 +635,7 @@ def parse_sweep(data: dict[str, Any]) -> SweepSpec:
 
 def list_sweeps() -> list[str]:
     """Names of the shipped sweeps (``scenarios/sweeps/*.toml``)."""
-    folder = resources.files("nftsm.scenarios").joinpath("sweeps")
+    folder = resources.files("nftsm.scenario.shipped").joinpath("sweeps")
     if not folder.is_dir():
         return []
     return sorted(p.name.removesuffix(".toml") for p in folder.iterdir() if p.name.endswith(".toml"))
@@ -673,7 +666,7 @@ class Sweep:
         """SHA-256 of everything that decides the runs and their results (not name or summary)."""
         return _plan_hash(self.spec, self.base)
 
-    def plan(self) -> "Plan":
+    def plan(self) -> Plan:
         """Expand into runs (see :func:`build_plan`)."""
         return build_plan(self)
 
@@ -703,7 +696,7 @@ def load_sweep(source: str | Path | dict[str, Any], base_overrides: dict[str, An
     else:
         name = str(source)
         if name in list_sweeps():
-            text = resources.files("nftsm.scenarios").joinpath("sweeps").joinpath(f"{name}.toml").read_text()
+            text = resources.files("nftsm.scenario.shipped").joinpath("sweeps").joinpath(f"{name}.toml").read_text()
         elif Path(source).is_file():
             text = Path(source).read_text()
             folder = Path(source).resolve().parent
@@ -1092,7 +1085,7 @@ def _plan_hash(spec: SweepSpec, base: Scenario) -> str:
 
 
 def run_chunk(base: dict[str, Any], overrides: Sequence[dict[str, Any]]) -> list[dict[str, float]]:
-    """Metrics of one chunk of runs: one :func:`~nftsm.batch.simulate_metrics` call.
+    """Metrics of one chunk of runs: one :func:`~nftsm.simulation.batch.simulate_metrics` call.
 
     This is the task a Dask worker executes; it depends only on its arguments. Inside a Dask
     worker the compiled batch uses as many threads as the worker has (one per worker in the
@@ -1110,8 +1103,8 @@ def run_chunk(base: dict[str, Any], overrides: Sequence[dict[str, Any]]) -> list
     list of dict
         Metrics of each run, in order.
     """
-    from nftsm.batch import simulate_metrics
-    from nftsm.scenario import scenario_from_dict
+    from nftsm.scenario.schema import scenario_from_dict
+    from nftsm.simulation.batch import simulate_metrics
 
     scenario = scenario_from_dict(base)
     return simulate_metrics([scenario.with_overrides(item) for item in overrides], threads=_dask_worker_threads())
@@ -1183,7 +1176,7 @@ def _chunk_table(plan: Plan, start: int, stop: int, rows: list[dict[str, float]]
             raise SweepError(f"metric {key!r} has the name of a sweep column")
         arrays[key] = pa.array([float(row.get(key, math.nan)) for row in rows], type=pa.float64())
     table = pa.table(arrays)
-    return table.replace_schema_metadata({"nftsm.plan_hash": plan.plan_hash, "nftsm.sweep": plan.sweep.spec.name})
+    return table.replace_schema_metadata({"nftsm.plan_hash": plan.plan_hash, "nftsm.studies.sweep": plan.sweep.spec.name})
 
 
 def _parquet_bytes(table) -> bytes:
@@ -1460,7 +1453,7 @@ def run_sweep(
     limit : int, optional
         Run only the first ``limit`` runs.
     chunk_size : int
-        Runs per task (one :func:`~nftsm.batch.simulate_metrics` call and one part file).
+        Runs per task (one :func:`~nftsm.simulation.batch.simulate_metrics` call and one part file).
     resume : bool
         Continue a sweep in ``out``: finished chunks are kept and not redone.
     overwrite : bool
@@ -1657,7 +1650,7 @@ def merge_parts(out: str | Path, plan: Plan, n_target: int):
         missing = np.setdiff1d(np.arange(n_target), runs)
         counts = np.bincount(runs, minlength=n_target)
         raise SweepError(f"merged runs are incomplete: {missing.size} missing, {(counts > 1).sum()} repeated")
-    return merged.replace_schema_metadata({"nftsm.plan_hash": plan.plan_hash, "nftsm.sweep": plan.sweep.spec.name})
+    return merged.replace_schema_metadata({"nftsm.plan_hash": plan.plan_hash, "nftsm.studies.sweep": plan.sweep.spec.name})
 
 
 def read_runs(path: str | Path):

@@ -32,7 +32,7 @@ Kinds (integer codes, used by the compiled kernel):
     timed points: waypoints timed by chord length over the speed profile, or the rows of a CSV
     file); its derivatives are the spline's own, exact up to third order.
 
-Heading ``theta_r`` from atan2 is wrapped; :func:`nftsm.robot.pose_error` wraps the heading
+Heading ``theta_r`` from atan2 is wrapped; :func:`nftsm.dynamics.robot.pose_error` wraps the heading
 error, and results unwrap ``theta_r`` for display.
 """
 
@@ -42,7 +42,7 @@ import math
 
 import numpy as np
 
-from nftsm.jit import compiled
+from nftsm.kernel.jit import compiled
 
 LINE = 0
 CIRCLE = 1

@@ -12,20 +12,7 @@ from pathlib import Path
 
 import click
 
-
-class _UserError(click.ClickException):
-    """A user mistake, shown as ``Error: ...`` with exit status 2."""
-
-    exit_code = 2
-
-
-def _run_user_code(function, *args, **kwargs):
-    from nftsm.scenario import ScenarioError
-
-    try:
-        return function(*args, **kwargs)
-    except ScenarioError as error:
-        raise _UserError(str(error)) from None
+from nftsm.cli.boundary import UserError, run_user_code
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
@@ -43,15 +30,15 @@ def paper(out: Path, formats: str, with_animation: bool) -> None:
     chosen = tuple(f.strip().lower() for f in formats.split(",") if f.strip())
     bad = [f for f in chosen if f not in ("png", "pdf", "svg")]
     if bad or not chosen:
-        raise _UserError(f"--format takes png, pdf, svg (comma-separated); got {formats!r}")
-    from nftsm.paper import reproduce_paper
+        raise UserError(f"--format takes png, pdf, svg (comma-separated); got {formats!r}")
+    from nftsm.studies.paper import reproduce_paper
 
     started = time.perf_counter()
     reproduction = reproduce_paper(out, chosen)
     click.echo(reproduction.summary)
     if with_animation:
-        from nftsm.animate import animate as make_animation
-        from nftsm.simulate import simulate
+        from nftsm.outputs.animate import animate as make_animation
+        from nftsm.simulation.single import simulate
 
         summary = make_animation(simulate("paper-sine"), out / "paper-sine.gif", view="whole")
         click.echo(f"wrote {summary.path} ({summary.frames} frames, {summary.bytes / 1e6:.2f} MB)")
@@ -64,12 +51,13 @@ def paper(out: Path, formats: str, with_animation: bool) -> None:
 @click.option("--out", "out", type=click.Path(file_okay=False, path_type=Path), required=True, help="Output folder.")
 def run(scenario: str, overrides: tuple[str, ...], out: Path) -> None:
     """Simulate SCENARIO (a shipped name or a TOML path) and write its time series and metrics."""
+    from nftsm.errors import SimulationDiverged
     from nftsm.metrics import summary_metrics
     from nftsm.result import write_atomic
-    from nftsm.scenario import load_scenario
-    from nftsm.simulate import SimulationDiverged, simulate
+    from nftsm.scenario.schema import load_scenario
+    from nftsm.simulation.single import simulate
 
-    resolved = _run_user_code(load_scenario, scenario, list(overrides))
+    resolved = run_user_code(load_scenario, scenario, list(overrides))
     try:
         result = simulate(resolved)
     except SimulationDiverged as error:
@@ -91,17 +79,17 @@ def run(scenario: str, overrides: tuple[str, ...], out: Path) -> None:
 @click.option("--out", "out", type=click.Path(file_okay=False, path_type=Path), required=True, help="Output folder.")
 def compare(scenario: str, controllers: str, overrides: tuple[str, ...], sample_rate: float, out: Path) -> None:
     """Run several laws on SCENARIO with the same conditions; write a metrics table and overlay figures."""
-    from nftsm.compare import compare as run_compare
-    from nftsm.compare import load_for_compare, write_comparison
-    from nftsm.paper import metrics_table_markdown
+    from nftsm.studies.compare import compare as run_compare
+    from nftsm.studies.compare import load_for_compare, write_comparison
+    from nftsm.studies.paper import metrics_table_markdown
 
     if not sample_rate > 0:
-        raise _UserError(f"--sample-rate must be > 0 Hz; got {sample_rate}")
+        raise UserError(f"--sample-rate must be > 0 Hz; got {sample_rate}")
     laws = [c.strip() for c in controllers.split(",") if c.strip()]
-    base = _run_user_code(load_for_compare, scenario, overrides)
+    base = run_user_code(load_for_compare, scenario, overrides)
     for law in laws:  # every name checked before anything runs
-        _run_user_code(base.with_overrides, {"controller.kind": law})
-    comparison = _run_user_code(run_compare, base, laws, sample_rate)
+        run_user_code(base.with_overrides, {"controller.kind": law})
+    comparison = run_user_code(run_compare, base, laws, sample_rate)
     write_comparison(comparison, out)
     short = ("controller", "status", "iae_x_e", "iae_y_e", "residual_e1", "residual_e2", "max_abs_tau", "chattering_tau1", "chattering_tau2")
     click.echo(metrics_table_markdown(comparison.rows, short))
@@ -112,17 +100,17 @@ def compare(scenario: str, controllers: str, overrides: tuple[str, ...], sample_
 def _load_result(source: str):
     """A Result from a result folder, or by simulating a scenario (shipped name or TOML path)."""
     from nftsm.result import Result
-    from nftsm.simulate import simulate
+    from nftsm.simulation.single import simulate
 
     if Path(source).is_dir():
         if not (Path(source) / "timeseries.csv").is_file():
-            raise _UserError(f"{source} is a folder without timeseries.csv: not a result folder (write one with nftsm run)")
+            raise UserError(f"{source} is a folder without timeseries.csv: not a result folder (write one with nftsm run)")
         return Result.load(source)
-    return simulate(_run_user_code(_load, source))
+    return simulate(run_user_code(_load, source))
 
 
 def _load(source):
-    from nftsm.scenario import load_scenario
+    from nftsm.scenario.schema import load_scenario
 
     return load_scenario(source)
 
@@ -135,13 +123,13 @@ def _load(source):
 @click.option("--view", type=click.Choice(["follow", "whole"]), default="follow", show_default=True, help="Follow the robot or show the whole path.")
 def animate(source: str, out: Path, speed_up: float, fps: float, view: str) -> None:
     """Animate a run: the robot to scale, the reference ghost, trail, clock and live readouts."""
-    from nftsm.animate import animate as make_animation
+    from nftsm.outputs.animate import animate as make_animation
 
     result = _load_result(source)
     try:
         summary = make_animation(result, out, speed_up=speed_up, fps=fps, view=view)
     except (ValueError, RuntimeError) as error:
-        raise _UserError(str(error)) from None
+        raise UserError(str(error)) from None
     click.echo(f"wrote {summary.path}: {summary.frames} frames {summary.width}x{summary.height}, {summary.bytes / 1e6:.2f} MB in {summary.seconds:.1f} s")
 
 
@@ -152,13 +140,13 @@ def animate(source: str, out: Path, speed_up: float, fps: float, view: str) -> N
 @click.option("--every", type=click.IntRange(min=1), default=1, show_default=True, help="Export every N-th sample.")
 def export(source: str, fmt: str, out: Path, every: int) -> None:
     """Export a run as MCAP with ROS 2 messages (Foxglove, PlotJuggler, ros2 bag)."""
-    from nftsm.export_mcap import export_mcap
+    from nftsm.outputs.mcap import export_mcap
 
     result = _load_result(source)
     try:
         summary = export_mcap(result, out, every=every)
     except ImportError as error:
-        raise _UserError(str(error)) from None
+        raise UserError(str(error)) from None
     counts = ", ".join(f"{topic} {n}" for topic, n in summary.messages.items())
     click.echo(f"wrote {summary.path}: {summary.bytes / 1e6:.2f} MB, {summary.total_messages} messages ({counts}) in {summary.seconds:.1f} s")
 
@@ -168,7 +156,7 @@ def export(source: str, fmt: str, out: Path, every: int) -> None:
 @click.option("--quick", is_flag=True, help="Fewer repeats and no N = 10000 batch.")
 def bench(as_json: bool, quick: bool) -> None:
     """Benchmark nftsm against solve_ivp and python-control on the same closed loop; batch throughput."""
-    from nftsm.bench import run_all
+    from nftsm.studies.bench import run_all
 
     report = run_all(quick=quick)
     if as_json:
@@ -192,12 +180,12 @@ def bench(as_json: bool, quick: bool) -> None:
 @click.option("--out", "out", type=click.Path(dir_okay=False, path_type=Path), required=True, help="Output HTML file.")
 def report(source: Path, out: Path) -> None:
     """One self-contained HTML file (figures, metrics table, scenario) of a run or a comparison."""
-    from nftsm.report import write_report
+    from nftsm.outputs.report import write_report
 
     try:
         path = write_report(source, out)
     except ValueError as error:
-        raise _UserError(str(error)) from None
+        raise UserError(str(error)) from None
     click.echo(f"wrote {path} ({path.stat().st_size / 1e6:.2f} MB)")
 
 
@@ -212,12 +200,12 @@ def report(source: Path, out: Path) -> None:
 @click.option("--json", "as_json", is_flag=True, help="Print a JSON object.")
 def settle_time(p: int, q: int, g: int, h: int, alpha: float, beta: float, e0: float, as_json: bool) -> None:
     """Settle time of e' = f(e) (eq (17)) from E0: quadrature, corrected closed form, eq (18) as printed."""
-    from nftsm.finite_time import settle_times
+    from nftsm.dynamics.finite_time import settle_times
 
     try:
         times = settle_times(e0, alpha=alpha, beta=beta, p=p, q=q, g=g, h=h)
     except ValueError as error:
-        raise _UserError(str(error)) from None
+        raise UserError(str(error)) from None
     if as_json:
         click.echo(json.dumps(times.to_dict()))
         return
@@ -230,13 +218,13 @@ def settle_time(p: int, q: int, g: int, h: int, alpha: float, beta: float, e0: f
 @main.command()
 def scenarios() -> None:
     """List the shipped scenarios."""
-    from nftsm.scenario import list_scenarios, load_scenario
+    from nftsm.scenario.schema import list_scenarios, load_scenario
 
     for name in list_scenarios():
         click.echo(f"{name:16s} {load_scenario(name).description}")
 
 
-from nftsm.cli_sweep import sweep, tune  # noqa: E402  (light: click only)
+from nftsm.cli.sweep import sweep, tune  # noqa: E402  (light: click only)
 
 main.add_command(sweep)
 main.add_command(tune)

@@ -21,9 +21,7 @@ from typing import Any, Literal
 import tomli_w
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
-
-class ScenarioError(ValueError):
-    """A scenario field is missing, unknown or out of range; the message names each one."""
+from nftsm.errors import ScenarioError
 
 
 class _Settings(BaseModel):
@@ -67,7 +65,7 @@ class RobotSettings(_Settings):
 
 
 class ReferenceSettings(_Settings):
-    """Reference path; each kind uses the fields named in :mod:`nftsm.references`."""
+    """Reference path; each kind uses the fields named in :mod:`nftsm.dynamics.references`."""
 
     kind: Literal["line", "circle", "sine", "figure8", "lemniscate", "waypoints", "csv"] = Field(
         "sine", description="Path kind: line, circle, sine (the paper's x=t, y=sin t), figure8, lemniscate, waypoints, csv."
@@ -124,7 +122,7 @@ class ReferenceSettings(_Settings):
         """``(t, x, y)`` arrays of a ``waypoints`` or ``csv`` path (s, m, m)."""
         import numpy as np
 
-        from nftsm.references import waypoint_times
+        from nftsm.dynamics.references import waypoint_times
 
         if self.kind == "csv":
             return _read_reference_csv(self.file)
@@ -239,7 +237,7 @@ class ControllerSettings(_Settings):
 
     @model_validator(mode="after")
     def _check_exponents(self):
-        from nftsm.finite_time import validate_exponents
+        from nftsm.dynamics.finite_time import validate_exponents
 
         validate_exponents(self.p, self.q, self.g, self.h)
         return self
@@ -295,7 +293,7 @@ Vector3 = tuple[float, float, float]
 
 
 class DisturbanceSettings(_Settings):
-    """Disturbance tau_d entering through E'(theta), eq (14); kinds in :mod:`nftsm.disturbances`."""
+    """Disturbance tau_d entering through E'(theta), eq (14); kinds in :mod:`nftsm.dynamics.disturbances`."""
 
     kind: DisturbanceKind | tuple[DisturbanceKind, ...] = Field(
         "none", description="'none', 'paper', 'constant', 'step', 'sinusoid', 'noise', or a list of them (summed)."
@@ -527,7 +525,7 @@ class Scenario(_Settings):
         """TOML text of the fully resolved scenario."""
         return tomli_w.dumps(self.to_dict())
 
-    def with_overrides(self, overrides: dict[str, Any] | list[str]) -> "Scenario":
+    def with_overrides(self, overrides: dict[str, Any] | list[str]) -> Scenario:
         """A copy with dotted-key overrides applied, e.g. ``{"controller.kind": "pi_smc"}``."""
         return scenario_from_dict(apply_overrides(self.to_dict(), overrides))
 
@@ -616,7 +614,7 @@ def _deep_copy(data):
 
 def list_scenarios() -> list[str]:
     """Names of the shipped scenarios."""
-    folder = resources.files("nftsm.scenarios")
+    folder = resources.files("nftsm.scenario.shipped")
     return sorted(p.name.removesuffix(".toml") for p in folder.iterdir() if p.name.endswith(".toml"))
 
 
@@ -651,7 +649,7 @@ def load_scenario(source: str | Path | dict[str, Any] | Scenario, overrides: dic
 def _read_scenario_text(source: str | Path) -> str:
     text_source = str(source)
     if text_source in list_scenarios():
-        return (resources.files("nftsm.scenarios") / f"{text_source}.toml").read_text()
+        return (resources.files("nftsm.scenario.shipped") / f"{text_source}.toml").read_text()
     path = Path(source)
     if path.is_file():
         return path.read_text()

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import math
 
-from nftsm.jit import compiled
+from nftsm.kernel.jit import compiled
 
 
 @compiled

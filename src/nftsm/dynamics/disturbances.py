@@ -31,8 +31,8 @@ import math
 
 import numpy as np
 
-from nftsm import layout as L
-from nftsm.jit import compiled
+from nftsm.kernel import layout as L
+from nftsm.kernel.jit import compiled
 
 
 @compiled
@@ -42,7 +42,7 @@ def disturbance_torque(params, t):
     Parameters
     ----------
     params : numpy.ndarray
-        Parameter vector (:mod:`nftsm.layout`).
+        Parameter vector (:mod:`nftsm.kernel.layout`).
     t : float
         Time (s).
 

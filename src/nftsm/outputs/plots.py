@@ -172,8 +172,9 @@ def comparison_figures(results: dict) -> dict:
 
 def save_figure(fig, path: str | Path, formats: tuple[str, ...] = ("png",)) -> list[Path]:
     """Save ``fig`` as ``path`` with each suffix in ``formats``, atomically; close it."""
-    from nftsm.result import write_atomic
     import io
+
+    from nftsm.result import write_atomic
 
     written = []
     for fmt in formats:

@@ -1,7 +1,7 @@
-"""Lowering a :class:`~nftsm.scenario.Scenario` into the kernel's flat arrays.
+"""Lowering a :class:`~nftsm.scenario.schema.Scenario` into the kernel's flat arrays.
 
 This is the only place that knows both the scenario's field names and the kernel's layout
-(:mod:`nftsm.layout`).
+(:mod:`nftsm.kernel.layout`).
 """
 
 from __future__ import annotations
@@ -10,14 +10,14 @@ import math
 
 import numpy as np
 
-from nftsm import layout as L
-from nftsm.closed_loop import reference_at
 from nftsm.control.kinematic import backstepping_velocity
 from nftsm.control.rbf import KERNEL_CODES
-from nftsm.disturbances import noise_block
-from nftsm.references import KIND_CODES as REFERENCE_CODES
-from nftsm.references import SPLINE, spline_block
-from nftsm.scenario import Scenario
+from nftsm.dynamics.disturbances import noise_block
+from nftsm.dynamics.references import KIND_CODES as REFERENCE_CODES
+from nftsm.dynamics.references import SPLINE, spline_block
+from nftsm.kernel import layout as L
+from nftsm.kernel.closed_loop import reference_at
+from nftsm.scenario.schema import Scenario
 
 
 def rbf_centres(scenario: Scenario) -> np.ndarray:
@@ -33,7 +33,7 @@ def rbf_centres(scenario: Scenario) -> np.ndarray:
 
 
 def build_parameters(scenario: Scenario) -> np.ndarray:
-    """Parameter vector of one robot (:mod:`nftsm.layout`)."""
+    """Parameter vector of one robot (:mod:`nftsm.kernel.layout`)."""
     robot = scenario.robot
     mismatch = scenario.mismatch
     ref = scenario.reference

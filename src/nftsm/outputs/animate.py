@@ -48,16 +48,16 @@ import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
 import matplotlib
+import numpy as np
 from matplotlib import animation
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
-
-from nftsm.result import move_into_place, temporary_beside
 from matplotlib.patches import Polygon
 from matplotlib.transforms import offset_copy
 from PIL import Image
+
+from nftsm.result import move_into_place, temporary_beside
 
 SUFFIXES = (".gif", ".mp4")
 VIEWS = ("follow", "whole")

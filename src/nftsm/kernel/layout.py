@@ -2,7 +2,7 @@
 
 A scenario is lowered once into a parameter vector (float64, one row per robot in a batch) and a
 state vector. Every index is named here and nowhere else, so the builder
-(:mod:`nftsm.model`) and the kernel (:mod:`nftsm.closed_loop`) cannot disagree.
+(:mod:`nftsm.kernel.lowering`) and the kernel (:mod:`nftsm.kernel.closed_loop`) cannot disagree.
 
 Parameter vector: the fixed fields named in ``_names`` (``P_<NAME>``), then three
 variable-length blocks whose offsets are stored in the fixed part: RBF centres

@@ -10,11 +10,12 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
+from nftsm.errors import SimulationDiverged
 from nftsm.metrics import summary_metrics
-from nftsm.paper import metrics_table_csv, metrics_table_markdown
 from nftsm.result import Result, write_atomic
-from nftsm.scenario import Scenario, ScenarioError, load_scenario
-from nftsm.simulate import SimulationDiverged, simulate
+from nftsm.scenario.schema import Scenario, ScenarioError, load_scenario
+from nftsm.simulation.single import simulate
+from nftsm.studies.paper import metrics_table_csv, metrics_table_markdown
 
 DEFAULT_CONTROLLERS = ("nftsm", "nftsm_robust", "pi_smc", "smc", "super_twisting", "pid")
 COLUMNS = (
@@ -82,7 +83,7 @@ def compare(scenario: Scenario, controllers=DEFAULT_CONTROLLERS, sample_rate: fl
 
 def write_comparison(comparison: Comparison, out: str | Path, formats=("png",)) -> list[Path]:
     """Write ``metrics.csv``, ``metrics.md`` and the overlay figures into ``out``."""
-    from nftsm import plots
+    from nftsm.outputs import plots as plots
 
     out = Path(out)
     files = []

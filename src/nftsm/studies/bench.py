@@ -6,19 +6,20 @@ continuous control) for nftsm, for the same closed loop under ``scipy.integrate.
 rtol 1e-6 and atol 1e-9, their ratios, their final-state differences from nftsm, the first-call
 (compile or cache-load) cost, and batch throughput in robot-steps per second.
 
-The peers integrate the *same* right-hand side (:func:`nftsm.simulate.continuous_rate`), so
+The peers integrate the *same* right-hand side (:func:`nftsm.kernel.rk4.continuous_rate`), so
 the comparison is of integration machinery, not of model code.
 """
 
 from __future__ import annotations
 
+import functools
 import os
 import platform
 import time
 
 import numpy as np
 
-from nftsm import layout as L
+from nftsm.kernel import layout as L
 
 
 def machine() -> dict:
@@ -51,9 +52,9 @@ def single_run(repeat: int = 5, peers: bool = True) -> dict:
     """Time one 20 s paper-sine run by nftsm and, if ``peers``, by solve_ivp and python-control."""
     from scipy.integrate import solve_ivp
 
-    from nftsm.model import build_parameters, initial_state
-    from nftsm.scenario import load_scenario
-    from nftsm.simulate import continuous_rate, rk4_trajectory
+    from nftsm.kernel.lowering import build_parameters, initial_state
+    from nftsm.kernel.rk4 import continuous_rate, rk4_trajectory
+    from nftsm.scenario.schema import load_scenario
 
     scenario = load_scenario("paper-sine")
     params = build_parameters(scenario)
@@ -110,9 +111,9 @@ def batch_throughput(sizes=(1, 100, 1000, 10000), duration: float = 1.0) -> dict
 
     Robots are ``paper-sine`` under the paper's disturbance with their own RBF seed, initial
     speed error and mass/inertia mismatch, ``duration`` seconds each. ``kernel`` times one call
-    of :func:`nftsm.simulate.rk4_robots` on prepared arrays (the compiled batch alone);
-    ``end_to_end`` times :func:`nftsm.batch.simulate_batch` from scenarios to Results (parameter
-    building, chunks of :data:`nftsm.batch.CHUNK`, copying the traces out). Both use every
+    of :func:`nftsm.kernel.rk4.rk4_robots` on prepared arrays (the compiled batch alone);
+    ``end_to_end`` times :func:`nftsm.simulation.batch.simulate_batch` from scenarios to Results (parameter
+    building, chunks of :data:`nftsm.simulation.batch.CHUNK`, copying the traces out). Both use every
     numba thread; ``per_core`` divides the kernel rate by the threads that had a robot to run,
     ``min(threads, N)``. The kernel call writes the full traces of all ``N`` robots (about
     3.2 GB for N = 10000); they are written once before the timing, so page faults of first
@@ -120,10 +121,10 @@ def batch_throughput(sizes=(1, 100, 1000, 10000), duration: float = 1.0) -> dict
     """
     import numba
 
-    from nftsm.batch import simulate_batch
-    from nftsm.model import build_parameters, initial_state
-    from nftsm.scenario import load_scenario
-    from nftsm.simulate import rk4_robots
+    from nftsm.kernel.lowering import build_parameters, initial_state
+    from nftsm.kernel.rk4 import rk4_robots
+    from nftsm.scenario.schema import load_scenario
+    from nftsm.simulation.batch import simulate_batch
 
     base = load_scenario("paper-sine", {"simulation.duration": duration, "disturbance.kind": "paper"})
     n_steps = base.simulation.n_steps
@@ -145,7 +146,7 @@ def batch_throughput(sizes=(1, 100, 1000, 10000), duration: float = 1.0) -> dict
         statuses = np.zeros(n, dtype=np.int64)
         final_steps = np.zeros(n, dtype=np.int64)
         final_states = np.empty_like(states0)
-        elapsed = _best(lambda: rk4_robots(params, states0, n_steps, traces, weights, statuses, final_steps, final_states),
+        elapsed = _best(functools.partial(rk4_robots, params, states0, n_steps, traces, weights, statuses, final_steps, final_states),
                         3 if n <= 1000 else 1)
         kernel[str(n)] = n * n_steps / elapsed
         traces = weights = None  # free them before the end-to-end run

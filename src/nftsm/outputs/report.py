@@ -45,8 +45,8 @@ def _table_html(rows: list[dict], columns: list[str]) -> str:
 def _result_section(folder: Path) -> tuple[str, list[str]]:
     import matplotlib.pyplot as plt
 
-    from nftsm import plots
     from nftsm.metrics import summary_metrics
+    from nftsm.outputs import plots as plots
     from nftsm.result import Result
 
     result = Result.load(folder)

@@ -2,8 +2,8 @@
 
 Everything here is compiled by numba on first use and called by every simulation path (the
 fixed-step kernel, ``solve_ivp``, batches, the MuJoCo plant), so each equation exists once.
-Parameters and state are flat arrays laid out by :mod:`nftsm.layout`; ``signals`` buffers have
-length :data:`nftsm.layout.SIGNAL_BUFFER`.
+Parameters and state are flat arrays laid out by :mod:`nftsm.kernel.layout`; ``signals`` buffers have
+length :data:`nftsm.kernel.layout.SIGNAL_BUFFER`.
 """
 
 from __future__ import annotations
@@ -12,7 +12,6 @@ import math
 
 import numpy as np
 
-from nftsm import layout as L
 from nftsm.control.baselines import (
     disturbance_observer,
     disturbance_observer_rate,
@@ -25,10 +24,9 @@ from nftsm.control.baselines import (
 from nftsm.control.kinematic import backstepping_velocity, backstepping_velocity_rate, kinematic_lyapunov
 from nftsm.control.nftsm import nftsm_reaching_law
 from nftsm.control.rbf import rbf_estimate_and_rate
-from nftsm.disturbances import disturbance_torque
-from nftsm.jit import compiled
-from nftsm.references import SPLINE, reference_sample, spline_sample
-from nftsm.robot import (
+from nftsm.dynamics.disturbances import disturbance_torque
+from nftsm.dynamics.references import SPLINE, reference_sample, spline_sample
+from nftsm.dynamics.robot import (
     disturbance_acceleration,
     full_model_acceleration,
     kinematics,
@@ -37,6 +35,8 @@ from nftsm.robot import (
     speed_acceleration,
     torque_for_acceleration,
 )
+from nftsm.kernel import layout as L
+from nftsm.kernel.jit import compiled
 
 
 @compiled
@@ -184,11 +184,11 @@ def control_law(t, reference, x, y, theta, v, w, controller_state, params, contr
     controller_state : numpy.ndarray
         RBF weights ``W1 (n), W2 (n)``, two integrals and two auxiliary states.
     params : numpy.ndarray
-        Parameter vector (:mod:`nftsm.layout`).
+        Parameter vector (:mod:`nftsm.kernel.layout`).
     controller_rate : numpy.ndarray
         Written with the derivative of ``controller_state``.
     signals : numpy.ndarray
-        Shape ``(SIGNAL_BUFFER,)``, written with the named signals of :data:`nftsm.layout.SIGNALS`
+        Shape ``(SIGNAL_BUFFER,)``, written with the named signals of :data:`nftsm.kernel.layout.SIGNALS`
         (``event`` is nonzero when the law met a singularity).
 
     Returns

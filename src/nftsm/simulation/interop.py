@@ -1,7 +1,7 @@
 """python-control interoperability: the plant and the closed loop as ``control.nlsys`` objects.
 
-Both wrap the package's compiled functions (:func:`nftsm.closed_loop.plant_rate` and
-:func:`nftsm.simulate.continuous_rate`), so python-control simulates the same equations. Needs
+Both wrap the package's compiled functions (:func:`nftsm.kernel.closed_loop.plant_rate` and
+:func:`nftsm.kernel.rk4.continuous_rate`), so python-control simulates the same equations. Needs
 the ``control`` package (``pip install control``).
 """
 
@@ -9,9 +9,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from nftsm import layout as L
-from nftsm.model import build_parameters, initial_state
-from nftsm.scenario import Scenario, load_scenario
+from nftsm.kernel import layout as L
+from nftsm.kernel.lowering import build_parameters, initial_state
+from nftsm.scenario.schema import Scenario, load_scenario
 
 PLANT_STATES = ("x", "y", "theta", "v", "w")
 
@@ -43,7 +43,7 @@ def plant_system(scenario: Scenario | str):
         raise ValueError("plant_system takes torques; controller.kind='kinematic_only' commands speeds")
     rate = np.zeros(5)
 
-    from nftsm.closed_loop import disturbance_at, plant_rate
+    from nftsm.kernel.closed_loop import disturbance_at, plant_rate
 
     def update(t, x, u, _params):
         plant_rate(disturbance_at(t, params), np.ascontiguousarray(x, dtype=float), float(u[0]), float(u[1]), params, rate)
@@ -59,10 +59,11 @@ def closed_loop_system(scenario: Scenario | str):
     Returns
     -------
     tuple
-        ``(system, x0)``: the system (states named as :func:`nftsm.simulate.state_names`,
+        ``(system, x0)``: the system (states named as :func:`nftsm.simulation.single.state_names`,
         outputs the states) and the scenario's initial state.
     """
-    from nftsm.simulate import continuous_rate, state_names
+    from nftsm.kernel.rk4 import continuous_rate
+    from nftsm.simulation.single import state_names
 
     control = _control()
     scenario = load_scenario(scenario) if not isinstance(scenario, Scenario) else scenario

@@ -1,6 +1,6 @@
 """Command-line commands ``nftsm sweep`` and ``nftsm tune``.
 
-Add them to the ``main`` group of :mod:`nftsm.cli` with ``main.add_command(sweep)`` and
+Add them to the ``main`` group of :mod:`nftsm.cli.main` with ``main.add_command(sweep)`` and
 ``main.add_command(tune)``. Heavy imports happen inside the commands, so ``nftsm --help`` stays
 fast. User mistakes exit with status 2, an interrupted sweep with 130.
 """
@@ -11,11 +11,7 @@ from pathlib import Path
 
 import click
 
-
-class _SweepUserError(click.ClickException):
-    """A user mistake, shown as ``Error: ...`` with exit status 2 (as ``nftsm.cli._UserError``)."""
-
-    exit_code = 2
+from nftsm.cli.boundary import UserError
 
 
 @click.command()
@@ -39,8 +35,8 @@ def sweep(sweep_file, out, limit, chunk_size, resume, overwrite, workers, schedu
     summary.md, figures/ and, while running, parts/ (one Parquet file per finished chunk) and
     plan.json, so an interrupted sweep continues with --resume.
     """
-    from nftsm.scenario import ScenarioError
-    from nftsm.sweep import SweepInterrupted, run_sweep
+    from nftsm.errors import NftsmError
+    from nftsm.studies.sweep import SweepInterrupted, run_sweep
 
     try:
         outcome = run_sweep(
@@ -51,8 +47,8 @@ def sweep(sweep_file, out, limit, chunk_size, resume, overwrite, workers, schedu
     except SweepInterrupted as error:
         click.echo(str(error), err=True)
         raise SystemExit(130) from None
-    except ScenarioError as error:
-        raise _SweepUserError(str(error)) from None
+    except NftsmError as error:
+        raise UserError(str(error)) from None
     if not quiet:
         click.echo(outcome.summary)
     rate = outcome.n_ran / outcome.seconds if outcome.seconds > 0 else float("nan")
@@ -77,8 +73,8 @@ def sweep(sweep_file, out, limit, chunk_size, resume, overwrite, workers, schedu
 @click.option("--quiet", is_flag=True, help="No progress bar.")
 def tune(scenario, params, objective, constraints, trials, conditions, aggregate, ranges, seed, overrides, out, quiet):
     """Tune the gains of SCENARIO for a robust objective over Monte Carlo conditions (Optuna TPE)."""
-    from nftsm.scenario import ScenarioError
-    from nftsm.tune import TuneError, tune_gains, write_tune
+    from nftsm.errors import NftsmError
+    from nftsm.studies.tune import tune_gains, write_tune
 
     names = [p.strip() for p in params.split(",") if p.strip()]
     try:
@@ -87,8 +83,8 @@ def tune(scenario, params, objective, constraints, trials, conditions, aggregate
             conditions=conditions, aggregate=aggregate, ranges=list(ranges), seed=seed,
             overrides=list(overrides), progress=not quiet,
         )
-    except (ScenarioError, TuneError) as error:
-        raise _SweepUserError(str(error)) from None
+    except NftsmError as error:
+        raise UserError(str(error)) from None
     click.echo(result.report())
     if out is not None:
         files = write_tune(result, out)

@@ -460,7 +460,7 @@ def _odometry(stamp, child: str, x, y, qz, qw, v, w) -> dict[str, Any]:
 
 
 
-def _write(result: "Result", handle, every: int, writer_class) -> tuple[dict[str, int], int]:
+def _write(result: Result, handle, every: int, writer_class) -> tuple[dict[str, int], int]:
     """Write all channels, messages and the metadata record to an open binary file."""
     t = np.asarray(result.t, dtype=float)
     if t.ndim != 1 or t.size == 0:
@@ -542,7 +542,7 @@ def _write(result: "Result", handle, every: int, writer_class) -> tuple[dict[str
     return counts, int(idx.size)
 
 
-def export_mcap(result: "Result", path: str | os.PathLike, *, every: int = 1) -> ExportSummary:
+def export_mcap(result: Result, path: str | os.PathLike, *, every: int = 1) -> ExportSummary:
     """Write a simulation result as an MCAP file of standard ROS 2 messages.
 
     Topics, frames and the time base are described in the module docstring. In short: robot and
@@ -591,7 +591,7 @@ def export_mcap(result: "Result", path: str | os.PathLike, *, every: int = 1) ->
     Examples
     --------
     >>> from nftsm.result import Result
-    >>> from nftsm.export_mcap import export_mcap
+    >>> from nftsm.outputs.mcap import export_mcap
     >>> summary = export_mcap(Result.load("out/run1"), "out/run1.mcap", every=10)  # doctest: +SKIP
     >>> summary.messages["/robot/odom"]  # doctest: +SKIP
     2001

@@ -15,11 +15,11 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
-from nftsm.finite_time import settle_times
+from nftsm.dynamics.finite_time import settle_times
 from nftsm.metrics import summary_metrics
 from nftsm.result import write_atomic
-from nftsm.scenario import load_scenario
-from nftsm.simulate import simulate
+from nftsm.scenario.schema import load_scenario
+from nftsm.simulation.single import simulate
 
 READINGS = {"sine": "paper-sine", "circle": "paper-circle"}
 DISTURBANCES = ("none", "paper")
@@ -82,7 +82,7 @@ def reproduce_paper(out: str | Path, formats: tuple[str, ...] = ("png",)) -> Pap
     formats : tuple of str
         Figure formats (``png``, ``pdf``, ``svg``).
     """
-    from nftsm import plots
+    from nftsm.outputs import plots as plots
 
     out = Path(out)
     rows: list[dict] = []

@@ -1,6 +1,6 @@
 """Many independent runs at once: one compiled call per chunk, parallel over robots.
 
-Each chunk is one call of :func:`nftsm.simulate.rk4_robots`, which runs every robot's whole
+Each chunk is one call of :func:`nftsm.kernel.rk4.rk4_robots`, which runs every robot's whole
 trajectory in one ``prange`` iteration with the function a single run calls, so a robot's
 result does not depend on the batch size, its place in the batch or the number of threads:
 it is bit-identical to ``simulate`` of its scenario.
@@ -15,12 +15,14 @@ from itertools import groupby
 
 import numpy as np
 
-from nftsm import layout as L
+from nftsm.errors import SimulationDiverged
+from nftsm.kernel import layout as L
+from nftsm.kernel.lowering import build_parameters, initial_state
+from nftsm.kernel.rk4 import STATUS_OK, rk4_robots
 from nftsm.metrics import summary_metrics
-from nftsm.model import build_parameters, initial_state
 from nftsm.result import Result
-from nftsm.scenario import Scenario
-from nftsm.simulate import STATUS_OK, SimulationDiverged, _raise_for_status, rk4_robots, simulate
+from nftsm.scenario.schema import Scenario
+from nftsm.simulation.single import raise_for_status, simulate
 
 CHUNK = 32  # robots per compiled call: bounds the trace memory (about 5 MB per robot for 20 s at 1 ms)
 
@@ -35,7 +37,7 @@ def simulate_batch(scenarios: Sequence[Scenario], threads: int | None = None) ->
     """Simulate scenarios in compiled, parallel chunks; one Result (or the divergence) each, in order.
 
     Scenarios that need another path (``solve_ivp``, the MuJoCo plant) run one by one through
-    :func:`~nftsm.simulate.simulate`. ``threads`` caps numba's threads for this call.
+    :func:`~nftsm.simulation.single.simulate`. ``threads`` caps numba's threads for this call.
     """
     out: list = [None] * len(scenarios)
 
@@ -100,7 +102,7 @@ def _run_chunk(chunk, p_len, n_len, n_steps, nodes, buffers, consume):
     for row, (_, index, scenario) in enumerate(chunk):
         if statuses[row] != STATUS_OK:
             try:
-                _raise_for_status(int(statuses[row]), final_steps[row] * scenario.simulation.dt, final_states[row], scenario)
+                raise_for_status(int(statuses[row]), final_steps[row] * scenario.simulation.dt, final_states[row], scenario)
             except SimulationDiverged as error:
                 consume(index, error)
             continue

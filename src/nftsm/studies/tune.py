@@ -2,9 +2,9 @@
 
 Each trial sets the tuned gains on every *condition* (the nominal scenario, plus seeded
 variations of plant mass and inertia, ±20 %, and of the initial pose and speed errors, ±0.1 of
-their value per component) and runs them as one :func:`~nftsm.batch.simulate_metrics` batch.
+their value per component) and runs them as one :func:`~nftsm.simulation.batch.simulate_metrics` batch.
 
-- **Objective**: a metric (or alias, see :data:`nftsm.sweep.METRIC_ALIASES`: ``itae`` is
+- **Objective**: a metric (or alias, see :data:`nftsm.studies.sweep.METRIC_ALIASES`: ``itae`` is
   ``itae_pose = itae_x_e + itae_y_e + itae_theta_e``), aggregated over the conditions by its
   mean (default) or its maximum (worst case). It is minimised.
 - **Constraints**: ``"metric<=value"`` or ``"metric>=value"``, required in *every* condition
@@ -26,12 +26,14 @@ import json
 import math
 import re
 import warnings
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any
 
-from nftsm.scenario import Scenario, ScenarioError, load_scenario
-from nftsm.sweep import METRIC_ALIASES, Sweep, add_derived_metrics, build_plan, parse_sweep, resolve_metric, _check_axes
+from nftsm.errors import TuneError
+from nftsm.scenario.schema import Scenario, ScenarioError, load_scenario
+from nftsm.studies.sweep import METRIC_ALIASES, Sweep, _check_axes, add_derived_metrics, build_plan, parse_sweep, resolve_metric
 
 #: Short parameter names and the scenario fields they tune.
 PARAMETERS = {
@@ -51,10 +53,6 @@ REPORT_METRICS = ("itae_pose", "iae_pose", "settle_pose", "settle_speed", "max_a
 
 _PENALTY = 1e12
 _CONSTRAINT = re.compile(r"^\s*([A-Za-z_][A-Za-z0-9_]*)\s*(<=|>=)\s*(\S+)\s*$")
-
-
-class TuneError(ScenarioError):
-    """A tuning option is invalid (parameter, range, objective or constraint); the message says why."""
 
 
 @dataclass(frozen=True)
@@ -228,7 +226,7 @@ def default_conditions(base: Scenario, n: int, seed: int = 0) -> list[dict[str, 
 
     The variations draw the plant mass and inertia uniformly within ±20 % and each component of
     the initial pose and speed errors uniformly within ±0.1 of its value (a
-    :mod:`nftsm.sweep` ``monte_carlo`` plan, so the draws are the same on every machine).
+    :mod:`nftsm.studies.sweep` ``monte_carlo`` plan, so the draws are the same on every machine).
 
     Parameters
     ----------
@@ -433,7 +431,7 @@ class _Evaluator:
         self.cache: dict[tuple, Evaluation] = {}
 
     def __call__(self, gains: dict[str, float]) -> Evaluation:
-        from nftsm.batch import simulate_metrics
+        from nftsm.simulation.batch import simulate_metrics
 
         key = tuple(sorted(gains.items()))
         if key in self.cache:

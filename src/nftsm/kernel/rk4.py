@@ -1,26 +1,21 @@
-"""Simulation of the closed loop: compiled fixed-step RK4 (continuous or sampled control) and
-scipy's ``solve_ivp`` (continuous control), both on the functions of :mod:`nftsm.closed_loop`.
+"""The compiled integrators: fixed-step RK4 of one robot or a batch, and the continuous-control
+right-hand side for ``solve_ivp``, all on the functions of :mod:`nftsm.kernel.closed_loop`.
 
 Sampled control (a digital controller): every ``sample_time`` the law reads the state, its
 torques are held until the next sample, and its own state (RBF weights, integrals) advances by
 one forward-Euler step of its update law. Continuous control evaluates the law at every RK4
-stage, as the paper's continuous-time analysis assumes (PAPER_NOTES items 15-16 explain why
-chattering must be judged under sampled control).
-
-A run stops with :class:`SimulationDiverged`, giving the time and the state, as soon as a state
-component is NaN/Inf or exceeds ``simulation.state_bound``.
+stage, as the paper's continuous-time analysis assumes.
 """
 
 from __future__ import annotations
 
 import math
-import time
 
 import numpy as np
 from numba import njit, prange
 
-from nftsm import layout as L
-from nftsm.closed_loop import (
+from nftsm.kernel import layout as L
+from nftsm.kernel.closed_loop import (
     closed_loop_rate,
     closed_loop_rate_given,
     disturbance_at,
@@ -31,29 +26,12 @@ from nftsm.closed_loop import (
     sample_control,
     start_sensor_noise,
 )
-from nftsm.jit import compiled, compiled_allocating
-from nftsm.model import build_parameters, initial_state
-from nftsm.result import Result, package_versions
-from nftsm.scenario import Scenario, load_scenario
+from nftsm.kernel.jit import compiled, compiled_allocating
 
 STATUS_OK = 0
 STATUS_NOT_FINITE = 1
 STATUS_OUT_OF_BOUND = 2
 STATUS_SINGULAR = 3
-
-
-class SimulationDiverged(RuntimeError):
-    """The state became NaN/Inf or left the bound; ``time`` and ``state`` say where."""
-
-    def __init__(self, reason: str, time_s: float, state: np.ndarray, names: list[str]):
-        self.time = time_s
-        self.state = np.array(state)
-        shown = ", ".join(f"{n}={v:.6g}" for n, v in zip(names, self.state))
-        super().__init__(f"simulation stopped at t={time_s:.6g} s: {reason}; state: {shown}")
-
-
-class SingularControl(SimulationDiverged):
-    """A terminal sliding-mode law met its singularity (unbounded demand as int e -> 0, e != 0)."""
 
 
 @compiled
@@ -80,7 +58,7 @@ def rk4_trajectory(params, state0, n_steps, trace, weight_trace):
     Parameters
     ----------
     params : numpy.ndarray
-        Parameter vector (:mod:`nftsm.layout`).
+        Parameter vector (:mod:`nftsm.kernel.layout`).
     state0 : numpy.ndarray
         Initial state.
     n_steps : int
@@ -238,7 +216,7 @@ def rk4_robots(params, states0, n_steps, traces, weight_traces, statuses, final_
 def continuous_rate(t, state, params, signals):
     """Closed-loop derivative under continuous control, as a new array (for ``solve_ivp``).
 
-    ``signals`` (a buffer of :data:`nftsm.layout.SIGNAL_BUFFER`) is written too, so the caller
+    ``signals`` (a buffer of :data:`nftsm.kernel.layout.SIGNAL_BUFFER`) is written too, so the caller
     can see the law's ``event`` flag.
     """
     rate = np.empty(state.shape[0])
@@ -258,111 +236,3 @@ def record_states(params, times, states, trace, weight_trace):
         record_disturbance(disturbance_at(times[k], params), states[k, 2], params, signals)
         trace[k, :] = signals[:L.N_SIGNALS]
         weight_trace[k, :] = states[k, dim:dim + 2 * nodes]
-
-
-def state_names(scenario: Scenario) -> list[str]:
-    """Names of the state vector's components."""
-    plant = ["x", "y", "theta", "x_dot", "y_dot", "theta_dot"] if scenario.robot.plant == "full" else ["x", "y", "theta", "v", "w"]
-    n = scenario.estimator.nodes
-    weights = [f"W1_{j + 1}" for j in range(n)] + [f"W2_{j + 1}" for j in range(n)]
-    return plant + weights + ["int_e1", "int_e2", "aux1", "aux2"]
-
-
-def _raise_for_status(status: int, time_s: float, state: np.ndarray, scenario: Scenario) -> None:
-    if status == STATUS_OK:
-        return
-    if status == STATUS_SINGULAR:
-        ctrl = scenario.controller
-        raise SingularControl(
-            f"{ctrl.kind} singularity: the speed-rate demand beta (q/p) |int e|^(q/p - 1) e exceeds "
-            f"controller.singularity_limit={ctrl.singularity_limit:g} (it is unbounded as int e -> 0 with e != 0; "
-            "the non-singular surface of eq (16) avoids this)",
-            time_s, state, state_names(scenario),
-        )
-    reason = "state is not finite (NaN or Inf)" if status == STATUS_NOT_FINITE else (
-        f"a state component exceeds simulation.state_bound={scenario.simulation.state_bound:g}"
-    )
-    raise SimulationDiverged(reason, time_s, state, state_names(scenario))
-
-
-def simulate(scenario: Scenario | str, overrides: dict | list[str] | None = None) -> Result:
-    """Simulate one scenario.
-
-    Parameters
-    ----------
-    scenario : Scenario or str
-        A scenario, or a shipped name / TOML path for :func:`~nftsm.scenario.load_scenario`.
-    overrides : dict or list of str, optional
-        Dotted-key overrides applied first.
-
-    Returns
-    -------
-    Result
-
-    Raises
-    ------
-    SimulationDiverged
-        NaN/Inf or a state beyond ``simulation.state_bound``, with the time and the state.
-    """
-    if not isinstance(scenario, Scenario) or overrides:
-        scenario = load_scenario(scenario, overrides)
-    if scenario.robot.plant == "mujoco":
-        from nftsm.mujoco_plant import simulate_mujoco
-
-        return simulate_mujoco(scenario)
-    sim = scenario.simulation
-    params = build_parameters(scenario)
-    state0 = initial_state(scenario, params)
-    nodes = scenario.estimator.nodes
-    n_steps = sim.n_steps
-    trace = np.empty((n_steps + 1, L.N_SIGNALS))
-    weight_trace = np.empty((n_steps + 1, 2 * nodes))
-    started = time.perf_counter()
-    if sim.method == "rk4":
-        status, step, state = rk4_trajectory(params, state0, n_steps, trace, weight_trace)
-        _raise_for_status(status, step * sim.dt, state, scenario)
-    else:
-        _solve_ivp(scenario, params, state0, trace, weight_trace)
-    wall = time.perf_counter() - started
-    signals = {name: trace[:, i].copy() for i, name in enumerate(L.SIGNALS)}
-    signals["theta_r"] = np.unwrap(signals["theta_r"])
-    provenance = {"versions": package_versions(), "seed": scenario.estimator.seed, "wall_time_s": wall}
-    return Result(signals=signals, weights=weight_trace.reshape(n_steps + 1, 2, nodes), scenario=scenario, provenance=provenance)
-
-
-def _solve_ivp(scenario, params, state0, trace, weight_trace):
-    from scipy.integrate import solve_ivp
-
-    sim = scenario.simulation
-    times = np.arange(sim.n_steps + 1) * sim.dt
-    bound = sim.state_bound
-
-    signals = np.zeros(L.SIGNAL_BUFFER)
-
-    def rate(t, y):
-        value = continuous_rate(t, y, params, signals)
-        if signals[L.S_EVENT] != 0.0:
-            _raise_for_status(STATUS_SINGULAR, t, y, scenario)
-        return value
-
-    def diverged(t, y):
-        return 0.0 if state_status(y, bound) else 1.0
-
-    diverged.terminal = True
-    solution = solve_ivp(
-        rate, (0.0, times[-1]), state0, method=sim.ivp_method, t_eval=times, rtol=sim.rtol, atol=sim.atol,
-        events=diverged,
-    )
-    if solution.status != 0 or solution.y.shape[1] != times.size:
-        t_fail = float(solution.t[-1]) if solution.t.size else 0.0
-        y_fail = solution.y[:, -1] if solution.y.size else state0
-        if solution.t_events and solution.t_events[0].size:
-            t_fail, y_fail = float(solution.t_events[0][0]), solution.y_events[0][0]
-        status = state_status(y_fail, bound) or STATUS_NOT_FINITE
-        if solution.status == -1 and state_status(y_fail, bound) == 0:
-            raise SimulationDiverged(f"solve_ivp failed ({solution.message})", t_fail, y_fail, state_names(scenario))
-        _raise_for_status(status, t_fail, y_fail, scenario)
-    record_states(params, times, np.ascontiguousarray(solution.y.T), trace, weight_trace)
-    events = np.flatnonzero(trace[:, L.S_EVENT])
-    if events.size:
-        _raise_for_status(STATUS_SINGULAR, float(times[events[0]]), solution.y[:, events[0]], scenario)
