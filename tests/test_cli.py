@@ -45,7 +45,7 @@ def test_run_writes_timeseries_metrics_and_resolved_scenario(cli, tmp_path):
 
 
 def test_run_with_bad_field_names_it_and_exits_2(cli, tmp_path):
-    result = CliRunner().invoke(main, ["run", "paper-sine", "--set", "controller.p=6", "--out", str(tmp_path / "x")])
+    result = CliRunner().invoke(main, ["run", "paper-sine", "--set", "controller.nftsm.p=6", "--out", str(tmp_path / "x")])
     assert result.exit_code == 2
     assert "controller" in result.output and "p=6" in result.output
     assert not (tmp_path / "x").exists()

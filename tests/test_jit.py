@@ -64,3 +64,16 @@ def test_without_the_stamp_numba_runs_the_stale_callee(tmp_path):
     assert _run(tmp_path, "plain", env) == 1.0
     _edit_callee(package)
     assert _run(tmp_path, "plain", env) == 1.0
+
+
+def test_the_digest_covers_every_subpackage():
+    """Every layer's sources stamp the cache: a stale callee in any subpackage is recompiled."""
+    from pathlib import Path
+
+    import nftsm
+    from nftsm.kernel import jit
+
+    root = Path(nftsm.__file__).resolve().parent
+    assert root in jit._DIGESTS
+    for module in ("dynamics/disturbances.py", "control/laws/nftsm.py", "kernel/layout.py"):
+        assert jit._package_of(str(root / module)) == root

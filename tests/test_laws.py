@@ -3,9 +3,8 @@ import math
 import numpy as np
 import pytest
 
-from nftsm.control.baselines import switching, terminal_acceleration
+from nftsm.control.baselines import SWITCH_SAT, SWITCH_SIGN, SWITCH_TANH, switching, terminal_error_rate
 from nftsm.errors import SingularControl
-from nftsm.kernel import layout as L
 from nftsm.metrics import chattering_index, residual
 from nftsm.simulation.single import simulate
 
@@ -20,15 +19,15 @@ def chattering(result):
 def test_boundary_layer_smc_chatters_less_than_sign(run):
     sign = run("paper-sine", {"controller.kind": "smc", **SAMPLED})
     for switch in ("sat", "tanh"):
-        smooth = run("paper-sine", {"controller.kind": "smc", "controller.switch": switch, **SAMPLED})
+        smooth = run("paper-sine", {"controller.kind": "smc", "controller.smc.switch": switch, **SAMPLED})
         assert chattering(smooth) < 0.1 * chattering(sign), switch
 
 
 def test_switching_functions():
-    assert switching(0.3, L.SWITCH_SIGN, 0.05) == 1.0
-    assert switching(-0.01, L.SWITCH_SAT, 0.05) == pytest.approx(-0.2)
-    assert switching(5.0, L.SWITCH_SAT, 0.05) == 1.0
-    assert switching(0.05, L.SWITCH_TANH, 0.05) == pytest.approx(math.tanh(1.0))
+    assert switching(0.3, SWITCH_SIGN, 0.05) == 1.0
+    assert switching(-0.01, SWITCH_SAT, 0.05) == pytest.approx(-0.2)
+    assert switching(5.0, SWITCH_SAT, 0.05) == 1.0
+    assert switching(0.05, SWITCH_TANH, 0.05) == pytest.approx(math.tanh(1.0))
 
 
 def test_super_twisting_torque_is_continuous(run):
@@ -43,16 +42,16 @@ def test_super_twisting_torque_is_continuous(run):
 
 
 def test_tsm_singularity_is_a_named_event_not_a_nan():
-    with pytest.raises(SingularControl, match=r"t=0 s: tsm singularity: the speed-rate demand beta \(q/p\) \|int e\|\^\(q/p - 1\) e exceeds controller.singularity_limit=10000"):
+    with pytest.raises(SingularControl, match=r"t=0 s: tsm singularity: the speed-rate demand beta \(q/p\) \|int e\|\^\(q/p - 1\) e exceeds controller.tsm.singularity_limit=10000"):
         simulate("paper-sine", {"controller.kind": "tsm"})
     with pytest.raises(SingularControl, match="ftsm singularity"):
         simulate("paper-sine", {"controller.kind": "ftsm", "simulation.method": "solve_ivp"})
 
 
 def test_tsm_demand_is_unbounded_as_the_integral_vanishes_with_e_nonzero():
-    demands = [abs(terminal_acceleration(0.1, eps, 0.0, 0.0, 1.0, 7.0, 5.0, 2.0, 0, 0.05)[2]) for eps in (1e-2, 1e-4, 1e-6, 1e-8)]
+    demands = [abs(terminal_error_rate(0.1, eps, 0.0, 1.0, 7.0, 5.0, 2.0, 0, 0.05)[2]) for eps in (1e-2, 1e-4, 1e-6, 1e-8)]
     assert all(b > 3 * a for a, b in zip(demands, demands[1:]))
-    assert math.isinf(terminal_acceleration(0.1, 0.0, 0.0, 0.0, 1.0, 7.0, 5.0, 2.0, 0, 0.05)[2])
+    assert math.isinf(terminal_error_rate(0.1, 0.0, 0.0, 1.0, 7.0, 5.0, 2.0, 0, 0.05)[2])
     # the non-singular law of eq (17) is finite at the same point
     from nftsm.control.nftsm import nftsm_reaching_law
 
@@ -60,7 +59,7 @@ def test_tsm_demand_is_unbounded_as_the_integral_vanishes_with_e_nonzero():
 
 
 def test_tsm_started_on_its_surface_runs(run):
-    result = run("paper-sine", {"controller.kind": "tsm", "controller.terminal_start": "surface"})
+    result = run("paper-sine", {"controller.kind": "tsm", "controller.tsm.terminal_start": "surface"})
     assert abs(result["s1"][0]) < 1e-12 and abs(result["s2"][0]) < 1e-12
     assert np.max(np.abs(result["x_e"][result.t > 10])) < 1e-2
 

@@ -282,8 +282,8 @@ def test_non_finite_torques_stop_the_run(monkeypatch):
 
     real = nftsm.kernel.closed_loop.sample_control
 
-    def broken(t, *args):
-        tau1, tau2, c1, c2, event = real(t, *args)
+    def broken(law, t, *args):
+        tau1, tau2, c1, c2, event = real(law, t, *args)
         return (float("nan"), tau2, c1, c2, event) if t >= 0.05 else (tau1, tau2, c1, c2, event)
 
     monkeypatch.setattr(nftsm.kernel.closed_loop, "sample_control", broken)

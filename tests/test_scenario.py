@@ -6,11 +6,11 @@ import pytest
 from nftsm.scenario.schema import Scenario, ScenarioError, list_scenarios, load_scenario, parse_override
 
 BAD_FIELDS = [
-    ({"controller.p": 6}, r"p must be a positive odd integer; got p=6"),
-    ({"controller.p": 11}, r"1 < p/q < 2; got p=11, q=5"),
-    ({"controller.h": -3}, r"h must be a positive odd integer; got h=-3"),
-    ({"controller.alpha": 0}, r"controller.alpha: must be a finite number > 0; got alpha=0"),
-    ({"controller.kind": "lqr"}, r"controller.kind: Input should be 'nftsm', 'nftsm_robust', 'pi_smc', .* or 'kinematic_only'; got 'lqr'"),
+    ({"controller.nftsm.p": 6}, r"p must be a positive odd integer; got p=6"),
+    ({"controller.nftsm.p": 11}, r"1 < p/q < 2; got p=11, q=5"),
+    ({"controller.nftsm.h": -3}, r"h must be a positive odd integer; got h=-3"),
+    ({"controller.nftsm.alpha": 0}, r"controller.nftsm.alpha: must be a finite number > 0; got alpha=0"),
+    ({"controller.kind": "lqr"}, r"controller.kind: no law of that name; got kind='lqr'; registered laws: nftsm, nftsm_robust, .*pi_smc"),
     ({"controller.vc_rate": "approx"}, r"controller.vc_rate: .*'exact' or 'paper'"),
     ({"robot.m": -1.0}, r"robot.m: must be a finite number > 0; got m=-1.0"),
     ({"robot.plant": "gazebo"}, r"robot.plant: Input should be 'reduced', 'full' or 'mujoco'; got 'gazebo'"),
@@ -54,7 +54,7 @@ def test_shipped_scenarios_are_the_papers():
     for name in ("paper-sine", "paper-circle"):
         s = load_scenario(name)
         assert (s.robot.R, s.robot.r, s.robot.m, s.robot.I) == (2.0, 1.0, 1.0, 1.0)
-        assert (s.controller.p, s.controller.q, s.controller.g, s.controller.h) == (7, 5, 1, 3)
+        assert (s.controller.settings.p, s.controller.settings.q, s.controller.settings.g, s.controller.settings.h) == (7, 5, 1, 3)
         assert (s.kinematic.k1, s.kinematic.k2, s.kinematic.k3) == (1.0, 2.0, 2.0)
         assert s.initial_error.pose == (0.1, -0.2, -0.1) and s.initial_error.speed == (0.1, 0.2)
         assert (s.estimator.nodes, s.estimator.width, s.estimator.gain, s.estimator.seed) == (5, 0.2, 1.0, 0)

@@ -204,7 +204,7 @@ def test_grid_range_gives_inclusive_linspace_or_geomspace():
 @pytest.mark.parametrize("section", ["random", "latin_hypercube"])
 def test_random_and_latin_hypercube_are_seeded_and_inside_their_ranges(section):
     def plan(seed, n=40):
-        params = {"kinematic.k1": {"low": 0.1, "high": 10.0, "scale": "log"}, "controller.alpha": {"low": 0.5, "high": 2.0},
+        params = {"kinematic.k1": {"low": 0.1, "high": 10.0, "scale": "log"}, "controller.nftsm.alpha": {"low": 0.5, "high": 2.0},
                   "initial_error.speed": [{"low": -0.1, "high": 0.1}, 0.25]}
         return build_plan(load_sweep({**_sweep(**{section: {"n": n, "params": params}}), "seed": seed}))
 
@@ -212,7 +212,7 @@ def test_random_and_latin_hypercube_are_seeded_and_inside_their_ranges(section):
     assert a.values == b.values
     assert a.values["kinematic.k1"] != c.values["kinematic.k1"]
     k1 = np.array(a.values["kinematic.k1"])
-    alpha = np.array(a.values["controller.alpha"])
+    alpha = np.array(a.values["controller.nftsm.alpha"])
     assert k1.min() >= 0.1 and k1.max() < 10.0 and 0.5 <= alpha.min() and alpha.max() < 2.0
     assert set(a.values["initial_error.speed[1]"]) == {0.25}
     if section == "latin_hypercube":  # one point in each of the n strata of every dimension

@@ -54,7 +54,7 @@ def test_constraint_compares_the_worst_condition():
 def test_parameter_names_map_to_fields_with_default_log_ranges():
     base = load_scenario("paper-sine")
     space = search_params(base, ["k1", "k2", "alpha", "estimator.gain"], ["k2=0.5:4:linear"])
-    assert [(p.key, p.value) for p in space] == [("kinematic.k1", 1.0), ("kinematic.k2", 2.0), ("controller.alpha", 1.0), ("estimator.gain", 1.0)]
+    assert [(p.key, p.value) for p in space] == [("kinematic.k1", 1.0), ("kinematic.k2", 2.0), ("controller.nftsm.alpha", 1.0), ("estimator.gain", 1.0)]
     assert (space[0].low, space[0].high, space[0].log) == (pytest.approx(0.1), pytest.approx(10.0), True)
     assert (space[1].low, space[1].high, space[1].log) == (0.5, 4.0, False)
 
@@ -131,12 +131,12 @@ def test_tune_command_writes_its_results(tmp_path):
                                        "--constraint", "max_abs_tau<=2", "--set", "simulation.duration=2", "--range", "alpha=0.5:2",
                                        "--out", str(out), "--quiet"])
     assert result.exit_code == 0, result.output
-    assert "| `controller.alpha` | 1 |" in result.output
+    assert "| `controller.nftsm.alpha` | 1 |" in result.output
     data = json.loads((out / "tune.json").read_text())
     assert data["objective"] == "itae_pose" and len(data["trials"]) == 4
     best = load_scenario(out / "best.toml")
     assert best.kinematic.k1 == data["best"]["gains"]["kinematic.k1"]
-    assert 0.5 <= best.controller.alpha <= 2.0
+    assert 0.5 <= best.controller.settings.alpha <= 2.0
 
 
 def test_tune_command_rejects_bad_input_with_status_2():

@@ -12,17 +12,8 @@ import math
 
 import numpy as np
 
-from nftsm.control.baselines import (
-    disturbance_observer,
-    disturbance_observer_rate,
-    pi_smc_acceleration,
-    pid_acceleration,
-    smc_acceleration,
-    super_twisting_acceleration,
-    terminal_acceleration,
-)
+from nftsm.control.baselines import disturbance_observer, disturbance_observer_rate
 from nftsm.control.kinematic import backstepping_velocity, backstepping_velocity_rate, kinematic_lyapunov
-from nftsm.control.nftsm import nftsm_reaching_law
 from nftsm.control.rbf import rbf_estimate_and_rate
 from nftsm.dynamics.disturbances import disturbance_torque
 from nftsm.dynamics.references import SPLINE, reference_sample, spline_sample
@@ -77,7 +68,7 @@ def plant_rate(tau_d, state, u1, u2, params, rate):
     :func:`disturbance_at` of the time.
     """
     theta = state[2]
-    if params[L.P_CTRL_KIND] == L.CTRL_KINEMATIC_ONLY:
+    if params[L.P_IDEAL_VELOCITY] != 0.0:
         rate[0], rate[1], rate[2] = kinematics(theta, u1, u2)
         rate[3] = 0.0
         rate[4] = 0.0
@@ -165,16 +156,18 @@ def _saturate(value, limit):
 
 
 @compiled
-def control_law(t, reference, x, y, theta, v, w, controller_state, params, controller_rate, signals):
+def control_law(law, t, reference, x, y, theta, v, w, controller_state, params, controller_rate, signals):
     """Evaluate the scenario's control law at one instant.
 
     Reference sample, pose error (5), kinematic law (7), speed error (13), the rate of ``V_c``
-    with eq (6), the estimator (20)-(23)/(25), the speed-loop law (NFTSM (19)/(25) or a
-    baseline of :mod:`nftsm.control.baselines`), the model inversion ``E^-1`` and the torque
-    limit.
+    with eq (6), the estimator (20)-(23)/(25), the speed-loop law of the scenario (the paper's
+    NFTSM (17) or any law of :mod:`nftsm.control.registry`), the disturbance observer when the
+    law runs with one, the model inversion ``E^-1`` of eq (19) and the torque limit.
 
     Parameters
     ----------
+    law : function
+        The speed-loop law (:meth:`nftsm.control.registry.Law.function_pointer`).
     t : float
         Time (s).
     reference : tuple of float
@@ -182,7 +175,7 @@ def control_law(t, reference, x, y, theta, v, w, controller_state, params, contr
     x, y, theta, v, w : float
         Measured pose and speeds.
     controller_state : numpy.ndarray
-        RBF weights ``W1 (n), W2 (n)``, two integrals and two auxiliary states.
+        RBF weights ``W1 (n), W2 (n)``, the observer's ``z1, z2``, then the law's own states.
     params : numpy.ndarray
         Parameter vector (:mod:`nftsm.kernel.layout`).
     controller_rate : numpy.ndarray
@@ -201,10 +194,10 @@ def control_law(t, reference, x, y, theta, v, w, controller_state, params, contr
     k1 = params[L.P_K1]
     k2 = params[L.P_K2]
     k3 = params[L.P_K3]
-    kind = int(params[L.P_CTRL_KIND])
+    ideal_velocity = params[L.P_IDEAL_VELOCITY] != 0.0
     x_e, y_e, theta_e = pose_error(x, y, theta, x_r, y_r, theta_r)
     v_c, w_c = backstepping_velocity(x_e, y_e, theta_e, v_r, w_r, k1, k2, k3)
-    if kind == L.CTRL_KINEMATIC_ONLY:
+    if ideal_velocity:
         v = v_c  # ideal velocity tracking: the robot moves at the commanded speeds
         w = w_c
     e1 = v - v_c
@@ -216,66 +209,32 @@ def control_law(t, reference, x, y, theta, v, w, controller_state, params, contr
     )
 
     nodes = int(params[L.P_NODES])
-    i1 = 2 * nodes  # integrals of e1, e2
-    a1 = 2 * nodes + 2  # auxiliary states
+    z = 2 * nodes  # the disturbance observer's states
+    law_start = z + L.OBSERVER_STATES
+    law_end = law_start + int(params[L.P_LAW_STATES])
     for i in range(controller_rate.shape[0]):
         controller_rate[i] = 0.0
     delta_hat1 = 0.0
     delta_hat2 = 0.0
-    observer1 = 0.0
-    observer2 = 0.0
     if params[L.P_EST_KIND] == L.EST_RBF:
         delta_hat1, delta_hat2 = _rbf_estimates(params, e1, e2, v, w, theta, t, controller_state, controller_rate, signals)
+    observer_gain = params[L.P_OBSERVER_GAIN]
+    observer1 = 0.0
+    observer2 = 0.0
+    if observer_gain != 0.0:
+        observer1 = disturbance_observer(controller_state[z], v, observer_gain)
+        observer2 = disturbance_observer(controller_state[z + 1], w, observer_gain)
 
-    event = L.EVENT_NONE
-    s1 = 0.0
-    s2 = 0.0
-    c = params[L.P_SMC_C]
-    k = params[L.P_SMC_K]
-    switch_kind = int(params[L.P_SWITCH])
-    layer = params[L.P_BOUNDARY_LAYER]
-    alpha = params[L.P_ALPHA]
-    beta = params[L.P_BETA]
-    p = params[L.P_P]
-    q = params[L.P_Q]
-    if kind == L.CTRL_NFTSM or kind == L.CTRL_NFTSM_ROBUST:
-        g = params[L.P_G]
-        h = params[L.P_H]
-        acc1 = nftsm_reaching_law(e1, alpha, beta, p, q, g, h) + v_c_rate
-        acc2 = nftsm_reaching_law(e2, alpha, beta, p, q, g, h) + w_c_rate
-        if kind == L.CTRL_NFTSM_ROBUST:
-            observer1 = disturbance_observer(controller_state[a1], v, params[L.P_DOB_GAIN])
-            observer2 = disturbance_observer(controller_state[a1 + 1], w, params[L.P_DOB_GAIN])
-    elif kind == L.CTRL_PI_SMC:
-        acc1, s1 = pi_smc_acceleration(e1, controller_state[i1], v_c_rate, c, k, switch_kind, layer)
-        acc2, s2 = pi_smc_acceleration(e2, controller_state[i1 + 1], w_c_rate, c, k, switch_kind, layer)
-    elif kind == L.CTRL_SMC:
-        acc1, s1 = smc_acceleration(e1, v_c_rate, c, k, switch_kind, layer)
-        acc2, s2 = smc_acceleration(e2, w_c_rate, c, k, switch_kind, layer)
-    elif kind == L.CTRL_SUPER_TWISTING:
-        acc1, controller_rate[a1], s1 = super_twisting_acceleration(
-            e1, controller_state[a1], v_c_rate, params[L.P_ST_K1], params[L.P_ST_K2])
-        acc2, controller_rate[a1 + 1], s2 = super_twisting_acceleration(
-            e2, controller_state[a1 + 1], w_c_rate, params[L.P_ST_K1], params[L.P_ST_K2])
-    elif kind == L.CTRL_TSM or kind == L.CTRL_FTSM:
-        linear = alpha if kind == L.CTRL_FTSM else 0.0
-        acc1, s1, term1 = terminal_acceleration(e1, controller_state[i1], v_c_rate, linear, beta, p, q, k, switch_kind, layer)
-        acc2, s2, term2 = terminal_acceleration(e2, controller_state[i1 + 1], w_c_rate, linear, beta, p, q, k, switch_kind, layer)
-        limit = params[L.P_SINGULARITY_LIMIT]
-        if not (abs(term1) <= limit and abs(term2) <= limit):
-            event = L.EVENT_SINGULAR
-    elif kind == L.CTRL_PID:
-        acc1, controller_rate[a1] = pid_acceleration(
-            e1, controller_state[i1], controller_state[a1], v_c_rate,
-            params[L.P_PID_KP], params[L.P_PID_KI], params[L.P_PID_KD], params[L.P_PID_TF])
-        acc2, controller_rate[a1 + 1] = pid_acceleration(
-            e2, controller_state[i1 + 1], controller_state[a1 + 1], w_c_rate,
-            params[L.P_PID_KP], params[L.P_PID_KI], params[L.P_PID_KD], params[L.P_PID_TF])
-    else:  # kinematic_only: the nominal acceleration of the commanded speeds
-        acc1 = v_c_rate
-        acc2 = w_c_rate
-    controller_rate[i1] = e1
-    controller_rate[i1 + 1] = e2
+    settings_start = int(params[L.P_LAW_OFFSET])
+    out = signals[L.LAW_OUTPUT:L.LAW_OUTPUT + 4]
+    event = law(
+        t, e1, e2, controller_state[law_start:law_end], params[settings_start:settings_start + int(params[L.P_LAW_SETTINGS])],
+        controller_rate[law_start:law_end], out,
+    )
+    acc1 = v_c_rate + out[0]
+    acc2 = w_c_rate + out[1]
+    s1 = out[2]
+    s2 = out[3]
 
     model_R = params[L.P_MODEL_R]
     model_r = params[L.P_MODEL_WHEEL_RADIUS]
@@ -287,10 +246,10 @@ def control_law(t, reference, x, y, theta, v, w, controller_state, params, contr
     limit = params[L.P_TORQUE_LIMIT]
     tau1 = _saturate(tau1_cmd, limit)
     tau2 = _saturate(tau2_cmd, limit)
-    if kind == L.CTRL_NFTSM_ROBUST:
+    if observer_gain != 0.0:
         applied1, applied2 = speed_acceleration(tau1, tau2, model_R, model_r, model_m, model_I)
-        controller_rate[a1] = disturbance_observer_rate(observer1, applied1, params[L.P_DOB_GAIN])
-        controller_rate[a1 + 1] = disturbance_observer_rate(observer2, applied2, params[L.P_DOB_GAIN])
+        controller_rate[z] = disturbance_observer_rate(observer1, applied1, observer_gain)
+        controller_rate[z + 1] = disturbance_observer_rate(observer2, applied2, observer_gain)
 
     signals[L.S_T] = t
     signals[L.S_X] = x
@@ -319,7 +278,7 @@ def control_law(t, reference, x, y, theta, v, w, controller_state, params, contr
     signals[L.S_S1] = s1
     signals[L.S_S2] = s2
     signals[L.S_EVENT] = event
-    if kind == L.CTRL_KINEMATIC_ONLY:
+    if ideal_velocity:
         return v_c, w_c
     return tau1, tau2
 
@@ -336,7 +295,7 @@ def record_disturbance(tau_d, theta, params, signals):
 
 
 @compiled
-def closed_loop_rate(t, state, params, held, u1_held, u2_held, rate, signals):
+def closed_loop_rate(law, t, state, params, held, u1_held, u2_held, rate, signals):
     """Derivative of the whole state vector at time ``t``.
 
     With ``held = False`` (continuous control) the law is evaluated here and the controller's
@@ -349,12 +308,12 @@ def closed_loop_rate(t, state, params, held, u1_held, u2_held, rate, signals):
         The plant inputs applied.
     """
     return closed_loop_rate_given(
-        t, reference_at(t, params), disturbance_at(t, params), state, params, held, u1_held, u2_held, rate, signals
+        law, t, reference_at(t, params), disturbance_at(t, params), state, params, held, u1_held, u2_held, rate, signals
     )
 
 
 @compiled
-def closed_loop_rate_given(t, reference, tau_d, state, params, held, u1_held, u2_held, rate, signals):
+def closed_loop_rate_given(law, t, reference, tau_d, state, params, held, u1_held, u2_held, rate, signals):
     """:func:`closed_loop_rate` given the time's :func:`reference_at` and :func:`disturbance_at`.
 
     The integrator evaluates those once per distinct time (an RK4 step has three: its start,
@@ -369,7 +328,7 @@ def closed_loop_rate_given(t, reference, tau_d, state, params, held, u1_held, u2
             rate[i] = 0.0
     else:
         x, y, theta, v, w = measure(state, params)
-        u1, u2 = control_law(t, reference, x, y, theta, v, w, state[dim:], params, rate[dim:], signals)
+        u1, u2 = control_law(law, t, reference, x, y, theta, v, w, state[dim:], params, rate[dim:], signals)
     plant_rate(tau_d, state, u1, u2, params, rate)
     return u1, u2
 
@@ -391,7 +350,7 @@ def _limit_rate(command, previous, max_change):
 
 
 @compiled
-def sample_control(t, reference, x, y, theta, v, w, controller_state, params, controller_rate, scratch, queue, samples_taken, u1, u2):
+def sample_control(law, t, reference, x, y, theta, v, w, controller_state, params, controller_rate, scratch, queue, samples_taken, u1, u2):
     """One sample of the digital controller: measurement noise, law, rate limit and delay.
 
     The true pose and speeds get seeded Gaussian noise (``sensor.*``), the law runs on them,
@@ -424,7 +383,7 @@ def sample_control(t, reference, x, y, theta, v, w, controller_state, params, co
         theta += std[2] * np.random.standard_normal()
         v += std[3] * np.random.standard_normal()
         w += std[4] * np.random.standard_normal()
-    c1, c2 = control_law(t, reference, x, y, theta, v, w, controller_state, params, controller_rate, scratch)
+    c1, c2 = control_law(law, t, reference, x, y, theta, v, w, controller_state, params, controller_rate, scratch)
     delay = queue.shape[0] - 1
     if samples_taken > 0:
         max_change = params[L.P_RATE_LIMIT] * params[L.P_SAMPLE_EVERY] * params[L.P_DT]
@@ -442,13 +401,13 @@ def sample_control(t, reference, x, y, theta, v, w, controller_state, params, co
 
 
 @compiled
-def record_sampled(t, reference, tau_d, x, y, theta, v, w, controller_state, params, dummy_rate, signals, u1, u2, command1, command2):
+def record_sampled(law, t, reference, tau_d, x, y, theta, v, w, controller_state, params, dummy_rate, signals, u1, u2, command1, command2):
     """Signals of a sampled-control run at one time: the true state, the applied input, the last command.
 
     ``reference`` and ``tau_d`` are :func:`reference_at` and :func:`disturbance_at` of ``t``.
     """
-    control_law(t, reference, x, y, theta, v, w, controller_state, params, dummy_rate, signals)
-    if params[L.P_CTRL_KIND] != L.CTRL_KINEMATIC_ONLY:
+    control_law(law, t, reference, x, y, theta, v, w, controller_state, params, dummy_rate, signals)
+    if params[L.P_IDEAL_VELOCITY] == 0.0:
         signals[L.S_TAU1] = u1
         signals[L.S_TAU2] = u2
         signals[L.S_TAU1_CMD] = command1

@@ -25,7 +25,7 @@ from numba import njit
 from numba.core import caching
 
 _OPTIONS = {"cache": True, "error_model": "numpy"}
-_PACKAGE = Path(__file__).resolve().parent
+_PACKAGE = Path(__file__).resolve().parents[1]  # the nftsm package, not only kernel/
 _DIGESTS: dict[Path, str] = {}
 
 

@@ -43,16 +43,20 @@ def build_parameters(scenario: Scenario) -> np.ndarray:
     sensor = scenario.sensor
     sim = scenario.simulation
 
+    law = ctrl.law
+    law_settings = np.asarray(law.lower(ctrl.settings), dtype=float)
     centres = rbf_centres(scenario).ravel()
     noise = noise_block(dist.noise_seed, dist.noise_components, dist.noise_bandwidth)
     spline = spline_block(*ref.timed_points()) if ref.kind in ("waypoints", "csv") else np.zeros(0)
     centres_offset = L.P_FIXED
     noise_offset = centres_offset + centres.size
     spline_offset = noise_offset + noise.size
-    params = np.zeros(spline_offset + spline.size)
+    law_offset = spline_offset + spline.size
+    params = np.zeros(law_offset + law_settings.size)
     params[centres_offset:noise_offset] = centres
     params[noise_offset:spline_offset] = noise
-    params[spline_offset:] = spline
+    params[spline_offset:law_offset] = spline
+    params[law_offset:] = law_settings
 
     mask = 0
     for kind in dist.kinds:
@@ -81,26 +85,12 @@ def build_parameters(scenario: Scenario) -> np.ndarray:
         L.P_K1: scenario.kinematic.k1,
         L.P_K2: scenario.kinematic.k2,
         L.P_K3: scenario.kinematic.k3,
-        L.P_CTRL_KIND: L.CONTROLLER_CODES[ctrl.kind],
-        L.P_ALPHA: ctrl.alpha,
-        L.P_BETA: ctrl.beta,
-        L.P_P: ctrl.p,
-        L.P_Q: ctrl.q,
-        L.P_G: ctrl.g,
-        L.P_H: ctrl.h,
-        L.P_SMC_C: ctrl.c,
-        L.P_SMC_K: ctrl.k,
         L.P_VC_RATE_EXACT: 1.0 if ctrl.vc_rate == "exact" else 0.0,
-        L.P_SWITCH: L.SWITCH_CODES[ctrl.switch],
-        L.P_BOUNDARY_LAYER: ctrl.boundary_layer,
-        L.P_ST_K1: ctrl.st_k1,
-        L.P_ST_K2: ctrl.st_k2,
-        L.P_PID_KP: ctrl.kp,
-        L.P_PID_KI: ctrl.ki,
-        L.P_PID_KD: ctrl.kd,
-        L.P_PID_TF: ctrl.derivative_filter,
-        L.P_DOB_GAIN: ctrl.observer_gain,
-        L.P_SINGULARITY_LIMIT: ctrl.singularity_limit,
+        L.P_IDEAL_VELOCITY: 1.0 if law.ideal_velocity else 0.0,
+        L.P_OBSERVER_GAIN: law.observer_gain(ctrl.settings) if law.observer_gain else 0.0,
+        L.P_LAW_OFFSET: law_offset,
+        L.P_LAW_SETTINGS: law_settings.size,
+        L.P_LAW_STATES: len(law.state_names),
         L.P_EST_KIND: L.ESTIMATOR_CODES[est.kind],
         L.P_NODES: est.nodes,
         L.P_WIDTH: est.width,
@@ -128,33 +118,37 @@ def build_parameters(scenario: Scenario) -> np.ndarray:
     }
     for i, code in enumerate(est.inputs):
         values[L.P_EST_INPUT_0 + i] = L.ESTIMATOR_INPUT_CODES[code]
-    for prefix, vector in (
-        ("DIST_PHASE", dist.phase), ("CONST", dist.constant), ("STEP", dist.step_value), ("SIN_AMP", dist.sinusoid_amplitude),
-        ("SIN_FREQ", dist.sinusoid_frequency), ("SIN_PHASE", dist.sinusoid_phase), ("NOISE_AMP", noise_amplitude),
+    for indices, vector in (
+        ((L.P_DIST_PHASE_1, L.P_DIST_PHASE_2, L.P_DIST_PHASE_3), dist.phase),
+        ((L.P_CONST_1, L.P_CONST_2, L.P_CONST_3), dist.constant),
+        ((L.P_STEP_1, L.P_STEP_2, L.P_STEP_3), dist.step_value),
+        ((L.P_SIN_AMP_1, L.P_SIN_AMP_2, L.P_SIN_AMP_3), dist.sinusoid_amplitude),
+        ((L.P_SIN_FREQ_1, L.P_SIN_FREQ_2, L.P_SIN_FREQ_3), dist.sinusoid_frequency),
+        ((L.P_SIN_PHASE_1, L.P_SIN_PHASE_2, L.P_SIN_PHASE_3), dist.sinusoid_phase),
+        ((L.P_NOISE_AMP_1, L.P_NOISE_AMP_2, L.P_NOISE_AMP_3), noise_amplitude),
+        ((L.P_SENSOR_STD_X, L.P_SENSOR_STD_Y, L.P_SENSOR_STD_THETA, L.P_SENSOR_STD_V, L.P_SENSOR_STD_W),
+         sensor.pose_std + sensor.speed_std),
     ):
-        for i, value in enumerate(vector):
-            values[getattr(L, f"P_{prefix}_{i + 1}")] = value
-    for name, value in zip(("X", "Y", "THETA", "V", "W"), sensor.pose_std + sensor.speed_std):
-        values[getattr(L, f"P_SENSOR_STD_{name}")] = value
+        for index, value in zip(indices, vector, strict=True):
+            values[index] = value
     for index, value in values.items():
         params[index] = value
     return params
 
 
 def initial_state(scenario: Scenario, params: np.ndarray) -> np.ndarray:
-    """State at t = 0 reproducing the scenario's initial errors (PAPER_NOTES item 7).
+    """State at t = 0 reproducing the scenario's initial errors (docs/paper-decisions.md, initial errors).
 
     The pose error ``(x_e, y_e, theta_e)`` is in the robot frame of eq (5): the robot's heading
     is ``theta = theta_r - theta_e`` and its position ``p = p_r - Rot(theta) (x_e, y_e)``. Its
-    speeds are ``V(0) = V_c(0) + (e1, e2)`` with ``V_c`` of eq (7) (``kinematic_only``: ``V_c(0)``).
-    Weights and integrals start at zero (``tsm``/``ftsm`` with ``terminal_start = "surface"``:
-    the integral that puts ``s(0) = 0``); the PID derivative filter starts at ``e(0)`` (no kick)
-    and the disturbance observer at a zero estimate.
+    speeds are ``V(0) = V_c(0) + (e1, e2)`` with ``V_c`` of eq (7) (an ``ideal_velocity`` law:
+    ``V_c(0)``). Weights start at zero, the disturbance observer at a zero estimate, and the
+    law's own states where its ``initial_state`` puts them given ``(e1, e2)``.
     """
     x_e, y_e, theta_e = scenario.initial_error.pose
     e1, e2 = scenario.initial_error.speed
-    kind = scenario.controller.kind
-    if kind == "kinematic_only":
+    law = scenario.controller.law
+    if law.ideal_velocity:
         e1 = e2 = 0.0
     x_r, y_r, theta_r, v_r, w_r, _, _ = reference_at(0.0, params)
     theta = theta_r - theta_e
@@ -166,36 +160,13 @@ def initial_state(scenario: Scenario, params: np.ndarray) -> np.ndarray:
     v, w = v_c + e1, w_c + e2
     plant_kind = L.PLANT_CODES[scenario.robot.plant]
     nodes = scenario.estimator.nodes
-    state = np.zeros(L.state_length(plant_kind, nodes))
+    state = np.zeros(L.state_length(plant_kind, nodes, len(law.state_names)))
     if plant_kind == L.PLANT_FULL:
         state[:6] = (x, y, theta, v * c, v * s, w)
     else:
         state[:5] = (x, y, theta, v, w)
-    integral = L.plant_dim(plant_kind) + 2 * nodes
-    aux = integral + 2
-    if kind in ("tsm", "ftsm") and scenario.controller.terminal_start == "surface":
-        # start on the surface s = e + alpha eps + beta sig(eps)^(q/p) = 0 (no reaching phase)
-        state[integral:integral + 2] = [_terminal_surface_root(e, scenario.controller, kind == "ftsm") for e in (e1, e2)]
-    elif kind == "pid":
-        state[aux:aux + 2] = (e1, e2)
-    elif kind == "nftsm_robust":
-        state[aux:aux + 2] = (-scenario.controller.observer_gain * v, -scenario.controller.observer_gain * w)
+    observer = L.plant_dim(plant_kind) + 2 * nodes
+    gain = params[L.P_OBSERVER_GAIN]
+    state[observer:observer + 2] = (-gain * v, -gain * w)  # a zero estimate: z = -L V
+    state[observer + L.OBSERVER_STATES:] = law.initial_state(scenario.controller.settings, e1, e2)
     return state
-
-
-def _terminal_surface_root(e: float, ctrl, fast: bool) -> float:
-    """The integral ``eps`` with ``e + alpha eps + beta sig(eps)^(q/p) = 0`` (``alpha = 0`` for tsm)."""
-    from scipy.optimize import brentq
-
-    from nftsm.control.baselines import terminal_surface
-
-    alpha = ctrl.alpha if fast else 0.0
-    if e == 0.0:
-        return 0.0
-
-    def surface(eps: float) -> float:
-        return terminal_surface(e, eps, alpha, ctrl.beta, float(ctrl.p), float(ctrl.q))
-
-    # the linear term has the sign of the power term, so |eps| <= (|e| / beta)^(p/q)
-    span = 2.0 * (abs(e) / ctrl.beta) ** (ctrl.p / ctrl.q)
-    return brentq(surface, -span, span, xtol=1e-15, rtol=1e-15)

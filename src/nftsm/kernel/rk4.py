@@ -47,7 +47,7 @@ def state_status(state, bound):
 
 
 @compiled_allocating
-def rk4_trajectory(params, state0, n_steps, trace, weight_trace):
+def rk4_trajectory(law, params, state0, n_steps, trace, weight_trace):
     """Integrate one robot with classic RK4 and record every step.
 
     Continuous control evaluates the law at every stage. Sampled control evaluates it every
@@ -57,6 +57,8 @@ def rk4_trajectory(params, state0, n_steps, trace, weight_trace):
 
     Parameters
     ----------
+    law : function
+        The speed-loop law (:meth:`nftsm.control.registry.Law.function_pointer`).
     params : numpy.ndarray
         Parameter vector (:mod:`nftsm.kernel.layout`).
     state0 : numpy.ndarray
@@ -84,12 +86,12 @@ def rk4_trajectory(params, state0, n_steps, trace, weight_trace):
     dim = L.PLANT_DIM_FULL if params[L.P_PLANT_KIND] == L.PLANT_FULL else L.PLANT_DIM_REDUCED
     controller_rate = np.zeros(n - dim)
     queue = np.zeros((int(params[L.P_DELAY_SAMPLES]) + 1, 2))
-    status, step = _integrate(params, state, n_steps, trace, weight_trace, stages, signals, controller_rate, queue)
+    status, step = _integrate(law, params, state, n_steps, trace, weight_trace, stages, signals, controller_rate, queue)
     return status, step, state
 
 
 @compiled
-def _integrate(params, state, n_steps, trace, weight_trace, stages, signals, controller_rate, queue):
+def _integrate(law, params, state, n_steps, trace, weight_trace, stages, signals, controller_rate, queue):
     """The loop of :func:`rk4_trajectory` on caller-owned work arrays (no allocation).
 
     ``stages`` holds the stage state and ``k1..k4`` (shape ``(5, n)``); ``signals`` the record
@@ -128,14 +130,14 @@ def _integrate(params, state, n_steps, trace, weight_trace, stages, signals, con
             x, y, theta, v, w = measure(state, params)
             if step % sample_every == 0:
                 u1, u2, command1, command2, event = sample_control(
-                    t, reference, x, y, theta, v, w, state[dim:], params, controller_rate, scratch, queue, samples_taken, u1, u2
+                    law, t, reference, x, y, theta, v, w, state[dim:], params, controller_rate, scratch, queue, samples_taken, u1, u2
                 )
                 if event != 0.0:
                     return STATUS_SINGULAR, step
                 samples_taken += 1
-            record_sampled(t, reference, tau_d, x, y, theta, v, w, state[dim:], params, k1[dim:], record, u1, u2, command1, command2)
+            record_sampled(law, t, reference, tau_d, x, y, theta, v, w, state[dim:], params, k1[dim:], record, u1, u2, command1, command2)
         else:
-            closed_loop_rate_given(t, reference, tau_d, state, params, False, 0.0, 0.0, k1, record)
+            closed_loop_rate_given(law, t, reference, tau_d, state, params, False, 0.0, 0.0, k1, record)
             if record[L.S_EVENT] != 0.0:
                 return STATUS_SINGULAR, step
             record_disturbance(tau_d, state[2], params, record)
@@ -149,7 +151,7 @@ def _integrate(params, state, n_steps, trace, weight_trace, stages, signals, con
             if step % sample_every == 0:
                 for i in range(dim, n):
                     state[i] += sample_time * controller_rate[i - dim]
-            closed_loop_rate_given(t, reference, tau_d, state, params, True, u1, u2, k1, scratch)
+            closed_loop_rate_given(law, t, reference, tau_d, state, params, True, u1, u2, k1, scratch)
             reference_half = reference  # not read by held stages
         else:
             reference_half = reference_at(t + half, params)
@@ -159,15 +161,15 @@ def _integrate(params, state, n_steps, trace, weight_trace, stages, signals, con
         tau_d = disturbance_at(t_next, params)
         for i in range(n):
             stage[i] = state[i] + half * k1[i]
-        closed_loop_rate_given(t + half, reference_half, tau_d_half, stage, params, sampled, u1, u2, k2, scratch)
+        closed_loop_rate_given(law, t + half, reference_half, tau_d_half, stage, params, sampled, u1, u2, k2, scratch)
         event = scratch[L.S_EVENT]
         for i in range(n):
             stage[i] = state[i] + half * k2[i]
-        closed_loop_rate_given(t + half, reference_half, tau_d_half, stage, params, sampled, u1, u2, k3, scratch)
+        closed_loop_rate_given(law, t + half, reference_half, tau_d_half, stage, params, sampled, u1, u2, k3, scratch)
         event += scratch[L.S_EVENT]
         for i in range(n):
             stage[i] = state[i] + dt * k3[i]
-        closed_loop_rate_given(t_next, reference, tau_d, stage, params, sampled, u1, u2, k4, scratch)
+        closed_loop_rate_given(law, t_next, reference, tau_d, stage, params, sampled, u1, u2, k4, scratch)
         event += scratch[L.S_EVENT]
         if event != 0.0 and not sampled:
             return STATUS_SINGULAR, step
@@ -180,18 +182,20 @@ def _integrate(params, state, n_steps, trace, weight_trace, stages, signals, con
 
 
 @njit(cache=True, parallel=True)
-def rk4_robots(params, states0, n_steps, traces, weight_traces, statuses, final_steps, final_states):
+def rk4_robots(law, params, states0, n_steps, traces, weight_traces, statuses, final_steps, final_states):
     """Integrate ``N`` robots with :func:`rk4_trajectory`, one whole trajectory per parallel iteration.
 
     Each robot's whole trajectory runs in one ``prange`` iteration with the function a single
     run calls, so its result does not depend on the batch size, its place in the batch or the
     number of threads: it is bit-identical to :func:`simulate` of its scenario (tested;
-    PERFORMANCE_NOTES: parallelise over robots, not time steps). Single runs call
+    docs/performance.md: parallelise over robots, not time steps). Single runs call
     :func:`rk4_trajectory` directly, so a process that only simulates single runs never
     starts numba's thread pool (OpenMP forbids ``fork`` after it started).
 
     Parameters
     ----------
+    law : function
+        The speed-loop law every robot of the batch runs.
     params : numpy.ndarray
         Shape ``(N, P)``.
     states0 : numpy.ndarray
@@ -206,33 +210,33 @@ def rk4_robots(params, states0, n_steps, traces, weight_traces, statuses, final_
         Shape ``(N, n)``, written with each robot's last state.
     """
     for i in prange(params.shape[0]):
-        status, step, state = rk4_trajectory(params[i], states0[i], n_steps, traces[i], weight_traces[i])
+        status, step, state = rk4_trajectory(law, params[i], states0[i], n_steps, traces[i], weight_traces[i])
         statuses[i] = status
         final_steps[i] = step
         final_states[i, :] = state
 
 
 @compiled_allocating
-def continuous_rate(t, state, params, signals):
+def continuous_rate(law, t, state, params, signals):
     """Closed-loop derivative under continuous control, as a new array (for ``solve_ivp``).
 
     ``signals`` (a buffer of :data:`nftsm.kernel.layout.SIGNAL_BUFFER`) is written too, so the caller
     can see the law's ``event`` flag.
     """
     rate = np.empty(state.shape[0])
-    closed_loop_rate(t, state, params, False, 0.0, 0.0, rate, signals)
+    closed_loop_rate(law, t, state, params, False, 0.0, 0.0, rate, signals)
     return rate
 
 
 @compiled_allocating
-def record_states(params, times, states, trace, weight_trace):
+def record_states(law, params, times, states, trace, weight_trace):
     """Signals of a continuous-control trajectory given its states, shape ``(n_t, n)``."""
     dim = L.PLANT_DIM_FULL if params[L.P_PLANT_KIND] == L.PLANT_FULL else L.PLANT_DIM_REDUCED
     nodes = int(params[L.P_NODES])
     rate = np.empty(states.shape[1])
     signals = np.zeros(L.SIGNAL_BUFFER)
     for k in range(times.shape[0]):
-        closed_loop_rate(times[k], states[k], params, False, 0.0, 0.0, rate, signals)
+        closed_loop_rate(law, times[k], states[k], params, False, 0.0, 0.0, rate, signals)
         record_disturbance(disturbance_at(times[k], params), states[k, 2], params, signals)
         trace[k, :] = signals[:L.N_SIGNALS]
         weight_trace[k, :] = states[k, dim:dim + 2 * nodes]

@@ -32,14 +32,37 @@ def scenario_reference_markdown() -> str:
     for name, field in Scenario.model_fields.items():
         annotation = field.annotation
         if isinstance(annotation, type) and hasattr(annotation, "model_fields"):
-            lines += [f"## `[{name}]`", "", (annotation.__doc__ or "").strip(), "", "| field | default | description |", "|---|---|---|"]
-            for sub, subfield in annotation.model_fields.items():
-                description = (subfield.description or "").replace("|", "\\|")
-                lines.append(f"| `{sub}` | `{_default(subfield)}` | {description} |")
-            lines.append("")
+            lines += _table_markdown(f"[{name}]", annotation)
+            if name == "controller":
+                lines += _law_tables_markdown()
         else:
             lines += [f"## `{name}`", "", f"Top-level: {field.description} Default `{_default(field)}`.", ""]
     return "\n".join(lines).rstrip() + "\n"
+
+
+def _table_markdown(title: str, model, level: str = "##", doc: str | None = None) -> list[str]:
+    lines = [f"{level} `{title}`", "", (doc if doc is not None else model.__doc__ or "").strip(), ""]
+    if not model.model_fields:
+        return lines + ["No fields.", ""]
+    lines += ["| field | default | description |", "|---|---|---|"]
+    for sub, subfield in model.model_fields.items():
+        description = (subfield.description or "").replace("|", "\\|")
+        lines.append(f"| `{sub}` | `{_default(subfield)}` | {description} |")
+    return lines + [""]
+
+
+def _law_tables_markdown() -> list[str]:
+    """One table per built-in law of the registry (laws registered by users are not listed)."""
+    from nftsm.control.registry import get_law, law_names
+
+    lines = []
+    for name in law_names():
+        law = get_law(name)
+        if not law.speed_loop.__module__.startswith("nftsm."):
+            continue
+        state = f" Own state: {', '.join(law.state_names)}." if law.state_names else ""
+        lines += _table_markdown(f"[controller.{name}]", law.settings, "###", f"{law.description}{state}")
+    return lines
 
 
 def cli_reference_markdown() -> str:

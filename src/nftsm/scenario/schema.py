@@ -186,61 +186,96 @@ class KinematicSettings(_Settings):
         return _positive(info.field_name, value)
 
 
-class ControllerSettings(_Settings):
-    """Torque law. Fields of the kind not selected are kept but unused."""
+class NestedFieldErrors(ValueError):
+    """Errors of fields inside a table that a before-validator checks itself: ``(location, message)`` pairs,
+    locations relative to the table; :func:`format_validation_error` prints each on its own line."""
 
-    kind: Literal["nftsm", "nftsm_robust", "pi_smc", "smc", "super_twisting", "tsm", "ftsm", "pid", "kinematic_only"] = Field(
+    def __init__(self, problems: list[tuple[str, str]]):
+        self.problems = problems
+        super().__init__("; ".join(f"{location}: {message}" for location, message in problems))
+
+
+class ControllerSettings(_Settings):
+    """The speed-loop law: which one (``kind``), and the settings of each law in its own table.
+
+    ``[controller]`` holds ``kind`` and ``vc_rate``; every other key is a table named after a
+    registered law (``[controller.nftsm]``, ``[controller.pi_smc]``, ...) holding that law's
+    fields only, validated by the law's settings model (:mod:`nftsm.control.registry`). A table
+    may be given for a law that is not selected (so ``--set controller.kind=pi_smc`` switches
+    laws without touching the tables); the selected law's table is filled with its defaults.
+    """
+
+    model_config = ConfigDict(frozen=True, extra="allow", validate_default=True)
+
+    kind: str = Field(
         "nftsm",
-        description="'nftsm': eq (19)/(25); 'nftsm_robust': NFTSM plus a disturbance observer; 'pi_smc': the P-I sliding-mode "
-        "comparison law; 'smc', 'super_twisting', 'tsm', 'ftsm', 'pid': baselines (nftsm.control.baselines); "
-        "'kinematic_only': ideal velocity tracking V = V_c (eq (4) driven by eq (7)).",
-    )
-    alpha: float = Field(1.0, description="nftsm: alpha of eq (16), > 0; paper: 1.")
-    beta: float = Field(1.0, description="nftsm: beta of eq (16), > 0; paper: 1.")
-    p: int = Field(7, description="nftsm: positive odd integer, 1 < p/q < 2; paper: 7.")
-    q: int = Field(5, description="nftsm: positive odd integer; paper: 5.")
-    g: int = Field(1, description="nftsm: positive odd integer (section 5's 'q = 1' is g = 1).")
-    h: int = Field(3, description="nftsm: positive odd integer; paper: 3.")
-    c: float = Field(5.0, description="pi_smc: integral weight c of s = e + c int(e); smc: linear gain c; > 0.")
-    k: float = Field(2.0, description="pi_smc, smc, tsm, ftsm: switching gain k, > 0.")
-    switch: Literal["sign", "sat", "tanh"] = Field("sign", description="pi_smc, smc, tsm, ftsm: switching function.")
-    boundary_layer: float = Field(0.05, description="sat, tanh: boundary-layer width phi (same unit as s), > 0.")
-    st_k1: float = Field(2.0, description="super_twisting: gain k1 of -k1 |s|^(1/2) sign(s), > 0.")
-    st_k2: float = Field(2.0, description="super_twisting: gain k2 of z' = -k2 sign(s), > 0 (above the disturbance-rate bound).")
-    kp: float = Field(5.0, description="pid: proportional gain (1/s), >= 0.")
-    ki: float = Field(5.0, description="pid: integral gain (1/s^2), >= 0.")
-    kd: float = Field(0.1, description="pid: derivative gain (-), >= 0.")
-    derivative_filter: float = Field(0.01, description="pid: time constant of the derivative filter (s), > 0.")
-    observer_gain: float = Field(50.0, description="nftsm_robust: disturbance-observer bandwidth L (1/s), > 0.")
-    terminal_start: Literal["zero", "surface"] = Field(
-        "zero",
-        description="tsm, ftsm: the speed-error integral starts at 0 (singular at once when e(0) != 0) or on the surface s(0) = 0.",
-    )
-    singularity_limit: float = Field(
-        1e4, description="tsm, ftsm: a demand |beta (q/p) |int e|^(q/p-1) e| above this (m/s^2 or rad/s^2) stops the run as singular."
+        description="The speed-loop law, a name in the law registry: 'nftsm' (the paper's, eq (19)/(25)), 'nftsm_robust', "
+        "'pi_smc' (the comparison law), 'smc', 'super_twisting', 'tsm', 'ftsm', 'pid', 'kinematic_only', or a law "
+        "registered with nftsm.register_law. Its fields are the table [controller.<kind>].",
     )
     vc_rate: Literal["exact", "paper"] = Field(
         "exact", description="'exact': V_c' with v_r', w_r' (first line of §4's formula); 'paper': the printed constant-reference form."
     )
 
-    @field_validator("alpha", "beta", "c", "k", "boundary_layer", "st_k1", "st_k2", "derivative_filter", "observer_gain", "singularity_limit")
+    @field_validator("kind")
     @classmethod
-    def _check_positive(cls, value: float, info) -> float:
-        return _positive(info.field_name, value)
+    def _check_kind(cls, value: str) -> str:
+        from nftsm.control.registry import law_names
 
-    @field_validator("kp", "ki", "kd")
-    @classmethod
-    def _check_non_negative(cls, value: float, info) -> float:
-        if not (math.isfinite(value) and value >= 0):
-            raise ValueError(f"must be a finite number >= 0; got {info.field_name}={value!r}")
+        if not isinstance(value, str) or value not in law_names():
+            raise ValueError(f"no law of that name; got kind={value!r}; registered laws: {', '.join(law_names())}")
         return value
 
-    @model_validator(mode="after")
-    def _check_exponents(self):
-        from nftsm.dynamics.finite_time import validate_exponents
+    @model_validator(mode="before")
+    @classmethod
+    def _validate_law_tables(cls, data: Any) -> Any:
+        from nftsm.control.registry import get_law, law_names
 
-        validate_exponents(self.p, self.q, self.g, self.h)
-        return self
+        if not isinstance(data, dict):
+            return data
+        data = dict(data)
+        names = law_names()
+        problems = []
+        for key, value in list(data.items()):
+            if key in cls.model_fields:
+                continue
+            if key not in names:
+                problems.append((key, f"not a field of [controller] and no law of that name; fields: kind, vc_rate; "
+                                      f"law tables: {', '.join(names)}"))
+                continue
+            law = get_law(key)
+            if isinstance(value, law.settings):
+                continue
+            if not isinstance(value, dict):
+                problems.append((key, f"must be a table of the {key} law's fields; got {value!r}"))
+                continue
+            try:
+                data[key] = law.settings.model_validate(value)
+            except ValidationError as error:
+                problems.extend((f"{key}.{location}" if location else key, message)
+                                for location, message in validation_problems(error, law.settings))
+        if problems:
+            raise NestedFieldErrors(problems)
+        kind = data.get("kind", "nftsm")
+        if isinstance(kind, str) and kind in names and kind not in data:
+            data[kind] = get_law(kind).default_settings()
+        return data
+
+    @property
+    def law(self):
+        """The selected :class:`~nftsm.control.registry.Law`."""
+        from nftsm.control.registry import get_law
+
+        return get_law(self.kind)
+
+    @property
+    def settings(self):
+        """The selected law's settings (a model instance of ``law.settings``)."""
+        return (self.model_extra or {})[self.kind]
+
+    def tables(self) -> dict[str, Any]:
+        """Every law table given, by law name."""
+        return dict(self.model_extra or {})
 
 
 class EstimatorSettings(_Settings):
@@ -504,11 +539,12 @@ class Scenario(_Settings):
             raise ValueError("actuator.rate_limit needs simulation.control='sampled' (a rate limit acts between samples)")
         if self.robot.plant == "mujoco" and not sampled:
             raise ValueError("robot.plant='mujoco' needs simulation.control='sampled' (the controller runs as a digital one)")
-        if self.controller.kind == "kinematic_only":
+        if self.controller.law.ideal_velocity:
+            kind = self.controller.kind
             if self.robot.plant != "reduced":
-                raise ValueError("controller.kind='kinematic_only' drives the kinematic model (4): it needs robot.plant='reduced'")
+                raise ValueError(f"controller.kind={kind!r} drives the kinematic model (4): it needs robot.plant='reduced'")
             if math.isfinite(self.actuator.torque_limit) or math.isfinite(self.actuator.rate_limit):
-                raise ValueError("controller.kind='kinematic_only' commands speeds, not torques: actuator limits do not apply")
+                raise ValueError(f"controller.kind={kind!r} commands speeds, not torques: actuator limits do not apply")
         if self.reference.kind in ("waypoints", "csv"):
             t, _, _ = self.reference.timed_points()
             if t[0] > 0 or t[-1] < self.simulation.duration:
@@ -530,14 +566,18 @@ class Scenario(_Settings):
         return scenario_from_dict(apply_overrides(self.to_dict(), overrides))
 
 
-def format_validation_error(error: ValidationError, title: str, root: type[BaseModel] | None = None) -> str:
-    """One line per bad field: its dotted location, what is wrong, and the value given.
+def validation_problems(error: ValidationError, root: type[BaseModel] | None = None) -> list[tuple[str, str]]:
+    """``(dotted location, message)`` for every bad field of a pydantic error.
 
-    With ``root``, an unknown field's line lists the fields allowed in its table.
+    With ``root``, an unknown field's message lists the fields allowed in its table.
     """
-    lines = []
+    problems = []
     for item in error.errors():
         location = ".".join(str(part) for part in item["loc"])
+        nested = (item.get("ctx") or {}).get("error")
+        if isinstance(nested, NestedFieldErrors):
+            problems.extend((f"{location}.{inner}" if location else inner, message) for inner, message in nested.problems)
+            continue
         message = item["msg"].removeprefix("Value error, ")
         if item["type"] == "missing":
             message = "required field is missing"
@@ -546,7 +586,16 @@ def format_validation_error(error: ValidationError, title: str, root: type[BaseM
             message = f"unknown field; allowed fields here: {', '.join(table.model_fields)}" if table else "unknown field"
         elif "got" not in message and not isinstance(item.get("input"), dict):
             message = f"{message}; got {item.get('input')!r}"
-        lines.append(f"{location}: {message}" if location else message)
+        problems.append((location, message))
+    return problems
+
+
+def format_validation_error(error: ValidationError, title: str, root: type[BaseModel] | None = None) -> str:
+    """One line per bad field: its dotted location, what is wrong, and the value given.
+
+    With ``root``, an unknown field's line lists the fields allowed in its table.
+    """
+    lines = [f"{location}: {message}" if location else message for location, message in validation_problems(error, root)]
     return f"{title}:\n  " + "\n  ".join(lines)
 
 

@@ -29,7 +29,8 @@ CHUNK = 32  # robots per compiled call: bounds the trace memory (about 5 MB per 
 
 def _batch_key(scenario: Scenario):
     params = build_parameters(scenario)
-    return (params.size, L.state_length(L.PLANT_CODES[scenario.robot.plant], scenario.estimator.nodes),
+    law = scenario.controller.law
+    return (law.name, params.size, L.state_length(L.PLANT_CODES[scenario.robot.plant], scenario.estimator.nodes, len(law.state_names)),
             scenario.simulation.n_steps, scenario.estimator.nodes)
 
 
@@ -74,7 +75,7 @@ def _simulate_each(scenarios: Sequence[Scenario], threads: int | None, consume) 
     if threads:
         numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))
     try:
-        for (p_len, n_len, n_steps, nodes), group in groupby(keyed, key=lambda item: item[0]):
+        for (_, p_len, n_len, n_steps, nodes), group in groupby(keyed, key=lambda item: item[0]):
             members = list(group)
             # one set of trace buffers per group, reused by its chunks: fresh ones cost a page
             # fault per 4 kB on first touch, which serialises the threads in the kernel
@@ -98,7 +99,8 @@ def _run_chunk(chunk, p_len, n_len, n_steps, nodes, buffers, consume):
     statuses = np.zeros(count, dtype=np.int64)
     final_steps = np.zeros(count, dtype=np.int64)
     final_states = np.empty((count, n_len))
-    rk4_robots(params, states0, n_steps, traces, weights, statuses, final_steps, final_states)
+    law = chunk[0][2].controller.law.function_pointer()
+    rk4_robots(law, params, states0, n_steps, traces, weights, statuses, final_steps, final_states)
     for row, (_, index, scenario) in enumerate(chunk):
         if statuses[row] != STATUS_OK:
             try:

@@ -39,8 +39,8 @@ def plant_system(scenario: Scenario | str):
     if scenario.robot.plant != "reduced":
         raise ValueError(f"plant_system wraps robot.plant='reduced'; got robot.plant={scenario.robot.plant!r}")
     params = build_parameters(scenario)
-    if params[L.P_CTRL_KIND] == L.CTRL_KINEMATIC_ONLY:
-        raise ValueError("plant_system takes torques; controller.kind='kinematic_only' commands speeds")
+    if scenario.controller.law.ideal_velocity:
+        raise ValueError(f"plant_system takes torques; controller.kind={scenario.controller.kind!r} commands speeds")
     rate = np.zeros(5)
 
     from nftsm.kernel.closed_loop import disturbance_at, plant_rate
@@ -70,9 +70,10 @@ def closed_loop_system(scenario: Scenario | str):
     params = build_parameters(scenario)
     x0 = initial_state(scenario, params)
     signals = np.zeros(L.SIGNAL_BUFFER)
+    law = scenario.controller.law.function_pointer()
 
     def update(t, x, u, _params):
-        return continuous_rate(t, np.ascontiguousarray(x, dtype=float), params, signals)
+        return continuous_rate(law, t, np.ascontiguousarray(x, dtype=float), params, signals)
 
     names = state_names(scenario)
     system = control.nlsys(update, None, states=names, inputs=0, outputs=names, name=f"{scenario.name}_closed_loop")

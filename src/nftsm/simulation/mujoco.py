@@ -648,8 +648,8 @@ def simulate_mujoco(scenario, overrides=None, **options):
     if not isinstance(scenario, Scenario) or overrides:
         scenario = load_scenario(scenario, overrides)
     sim = scenario.simulation
-    if scenario.controller.kind == "kinematic_only":
-        raise MujocoPlantError("mujoco plant: controller.kind='kinematic_only' commands speeds; the MuJoCo robot takes torques")
+    if scenario.controller.law.ideal_velocity:
+        raise MujocoPlantError(f"mujoco plant: controller.kind={scenario.controller.kind!r} commands speeds; the MuJoCo robot takes torques")
     sample_time = sim.sample_time
     ratio = sim.duration / sample_time
     n_samples = int(round(ratio))
@@ -667,6 +667,7 @@ def simulate_mujoco(scenario, overrides=None, **options):
     robot = _Robot(mujoco, model, data, geometry.R, geometry.r)
 
     params = build_parameters(scenario)
+    law = scenario.controller.law.function_pointer()
     state0 = initial_state(scenario, params)
     dim = L.plant_dim(int(params[L.P_PLANT_KIND]))
     x0, y0, theta0, v0, w0 = measure(state0, params)
@@ -714,11 +715,11 @@ def simulate_mujoco(scenario, overrides=None, **options):
             )
         reference = reference_at(t, params)
         tau1, tau2, command1, command2, event = sample_control(
-            t, reference, x, y, theta, v, w, controller_state, params, controller_rate, scratch, queue, k, tau1, tau2
+            law, t, reference, x, y, theta, v, w, controller_state, params, controller_rate, scratch, queue, k, tau1, tau2
         )
         if event != 0.0:
             raise SingularControl(f"{scenario.controller.kind} singularity (see nftsm.errors.SingularControl)", t, state, names)
-        record_sampled(t, reference, disturbance_at(t, params), x, y, theta, v, w, controller_state, params, dummy_rate, signals,
+        record_sampled(law, t, reference, disturbance_at(t, params), x, y, theta, v, w, controller_state, params, dummy_rate, signals,
                        tau1, tau2, command1, command2)
         trace[k, :] = signals[:L.N_SIGNALS]
         weight_trace[k, :] = controller_state[:2 * nodes]

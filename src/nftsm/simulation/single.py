@@ -38,7 +38,7 @@ def state_names(scenario: Scenario) -> list[str]:
     plant = ["x", "y", "theta", "x_dot", "y_dot", "theta_dot"] if scenario.robot.plant == "full" else ["x", "y", "theta", "v", "w"]
     n = scenario.estimator.nodes
     weights = [f"W1_{j + 1}" for j in range(n)] + [f"W2_{j + 1}" for j in range(n)]
-    return plant + weights + ["int_e1", "int_e2", "aux1", "aux2"]
+    return plant + weights + ["observer_z1", "observer_z2", *scenario.controller.law.state_names]
 
 
 def raise_for_status(status: int, time_s: float, state: np.ndarray, scenario: Scenario) -> None:
@@ -46,13 +46,9 @@ def raise_for_status(status: int, time_s: float, state: np.ndarray, scenario: Sc
     if status == STATUS_OK:
         return
     if status == STATUS_SINGULAR:
-        ctrl = scenario.controller
-        raise SingularControl(
-            f"{ctrl.kind} singularity: the speed-rate demand beta (q/p) |int e|^(q/p - 1) e exceeds "
-            f"controller.singularity_limit={ctrl.singularity_limit:g} (it is unbounded as int e -> 0 with e != 0; "
-            "the non-singular surface of eq (16) avoids this)",
-            time_s, state, state_names(scenario),
-        )
+        law = scenario.controller.law
+        message = law.singularity.format(settings=scenario.controller.settings)
+        raise SingularControl(f"{law.name} singularity: {message}", time_s, state, state_names(scenario))
     reason = "state is not finite (NaN or Inf)" if status == STATUS_NOT_FINITE else (
         f"a state component exceeds simulation.state_bound={scenario.simulation.state_bound:g}"
     )
@@ -93,7 +89,7 @@ def simulate(scenario: Scenario | str, overrides: dict | list[str] | None = None
     weight_trace = np.empty((n_steps + 1, 2 * nodes))
     started = time.perf_counter()
     if sim.method == "rk4":
-        status, step, state = rk4_trajectory(params, state0, n_steps, trace, weight_trace)
+        status, step, state = rk4_trajectory(scenario.controller.law.function_pointer(), params, state0, n_steps, trace, weight_trace)
         raise_for_status(status, step * sim.dt, state, scenario)
     else:
         _solve_ivp(scenario, params, state0, trace, weight_trace)
@@ -112,9 +108,10 @@ def _solve_ivp(scenario, params, state0, trace, weight_trace):
     bound = sim.state_bound
 
     signals = np.zeros(L.SIGNAL_BUFFER)
+    law = scenario.controller.law.function_pointer()
 
     def rate(t, y):
-        value = continuous_rate(t, y, params, signals)
+        value = continuous_rate(law, t, y, params, signals)
         if signals[L.S_EVENT] != 0.0:
             raise_for_status(STATUS_SINGULAR, t, y, scenario)
         return value
@@ -136,7 +133,7 @@ def _solve_ivp(scenario, params, state0, trace, weight_trace):
         if solution.status == -1 and state_status(y_fail, bound) == 0:
             raise SimulationDiverged(f"solve_ivp failed ({solution.message})", t_fail, y_fail, state_names(scenario))
         raise_for_status(status, t_fail, y_fail, scenario)
-    record_states(params, times, np.ascontiguousarray(solution.y.T), trace, weight_trace)
+    record_states(law, params, times, np.ascontiguousarray(solution.y.T), trace, weight_trace)
     events = np.flatnonzero(trace[:, L.S_EVENT])
     if events.size:
         raise_for_status(STATUS_SINGULAR, float(times[events[0]]), solution.y[:, events[0]], scenario)

@@ -57,6 +57,7 @@ def single_run(repeat: int = 5, peers: bool = True) -> dict:
     from nftsm.scenario.schema import load_scenario
 
     scenario = load_scenario("paper-sine")
+    law = scenario.controller.law.function_pointer()
     params = build_parameters(scenario)
     state0 = initial_state(scenario, params)
     n_steps = scenario.simulation.n_steps
@@ -64,9 +65,9 @@ def single_run(repeat: int = 5, peers: bool = True) -> dict:
     weights = np.empty((n_steps + 1, 2 * scenario.estimator.nodes))
 
     started = time.perf_counter()
-    _, _, final = rk4_trajectory(params, state0, n_steps, trace, weights)
+    _, _, final = rk4_trajectory(law, params, state0, n_steps, trace, weights)
     first_call = time.perf_counter() - started
-    nftsm_s = _best(lambda: rk4_trajectory(params, state0, n_steps, trace, weights), repeat)
+    nftsm_s = _best(lambda: rk4_trajectory(law, params, state0, n_steps, trace, weights), repeat)
     out = {"scenario": "paper-sine (20 s, dt 1 ms, RK4, continuous)", "steps": n_steps, "first_call_s": first_call,
            "nftsm_ms": nftsm_s * 1e3, "nftsm_steps_per_s": n_steps / nftsm_s}
     if not peers:
@@ -75,7 +76,7 @@ def single_run(repeat: int = 5, peers: bool = True) -> dict:
     duration = scenario.simulation.duration
 
     def ivp():
-        return solve_ivp(lambda t, y: continuous_rate(t, y, params, signals), (0.0, duration), state0,
+        return solve_ivp(lambda t, y: continuous_rate(law, t, y, params, signals), (0.0, duration), state0,
                          method="RK45", rtol=1e-6, atol=1e-9)
 
     solution = ivp()
@@ -90,7 +91,7 @@ def single_run(repeat: int = 5, peers: bool = True) -> dict:
         return out
 
     def update(t, x, u, p):
-        return continuous_rate(t, x, params, signals)
+        return continuous_rate(law, t, x, params, signals)
 
     system = control.nlsys(update, None, states=state0.size, inputs=0, outputs=state0.size, name="nftsm_closed_loop")
     times = np.linspace(0.0, duration, 201)
@@ -129,6 +130,7 @@ def batch_throughput(sizes=(1, 100, 1000, 10000), duration: float = 1.0) -> dict
     base = load_scenario("paper-sine", {"simulation.duration": duration, "disturbance.kind": "paper"})
     n_steps = base.simulation.n_steps
     nodes = base.estimator.nodes
+    law = base.controller.law.function_pointer()
     threads = numba.get_num_threads()
     simulate_batch([base])  # compile or load the cache
     kernel = {}
@@ -146,7 +148,7 @@ def batch_throughput(sizes=(1, 100, 1000, 10000), duration: float = 1.0) -> dict
         statuses = np.zeros(n, dtype=np.int64)
         final_steps = np.zeros(n, dtype=np.int64)
         final_states = np.empty_like(states0)
-        elapsed = _best(functools.partial(rk4_robots, params, states0, n_steps, traces, weights, statuses, final_steps, final_states),
+        elapsed = _best(functools.partial(rk4_robots, law, params, states0, n_steps, traces, weights, statuses, final_steps, final_states),
                         3 if n <= 1000 else 1)
         kernel[str(n)] = n * n_steps / elapsed
         traces = weights = None  # free them before the end-to-end run

@@ -117,10 +117,10 @@ def reproduce_paper(out: str | Path, formats: tuple[str, ...] = ("png",)) -> Pap
             ):
                 files += plots.save_figure(figure, folder / name, formats)
             if disturbance == "none":
-                ctrl = base.controller
+                law = base.controller.settings  # the scenario's nftsm table
                 for channel, e0 in zip(("e1", "e2"), base.initial_error.speed):
                     predicted[f"{reading}_{channel}"] = settle_times(
-                        e0, alpha=ctrl.alpha, beta=ctrl.beta, p=ctrl.p, q=ctrl.q, g=ctrl.g, h=ctrl.h
+                        e0, alpha=law.alpha, beta=law.beta, p=law.p, q=law.q, g=law.g, h=law.h
                     ).quadrature
     write_atomic(out / "metrics.csv", metrics_table_csv(rows))
     markdown = metrics_table_markdown(rows)

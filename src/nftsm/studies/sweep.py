@@ -27,12 +27,12 @@ Sweep file
     [random]                          # independent uniform (or log-uniform) draws
     n = 64
     [random.params]
-    "controller.alpha" = { low = 0.1, high = 10.0, scale = "log" }
+    "controller.nftsm.alpha" = { low = 0.1, high = 10.0, scale = "log" }
 
     [latin_hypercube]                 # scipy.stats.qmc.LatinHypercube over the same kind of ranges
     n = 64
     [latin_hypercube.params]
-    "controller.beta" = { low = 0.5, high = 2.0 }
+    "controller.nftsm.beta" = { low = 0.5, high = 2.0 }
 
     [monte_carlo]                     # distributions
     n = 1000

@@ -10,7 +10,7 @@ their value per component) and runs them as one :func:`~nftsm.simulation.batch.s
 - **Constraints**: ``"metric<=value"`` or ``"metric>=value"``, required in *every* condition
   (the worst condition is compared). A diverged run, or a NaN objective, makes a trial infeasible.
 - **Parameters**: short names map to dotted keys (:data:`PARAMETERS`: ``k1`` ->
-  ``kinematic.k1``, ``alpha`` -> ``controller.alpha``, ...); any float scenario field may be
+  ``kinematic.k1``, ``alpha`` -> ``controller.<kind>.alpha`` of the scenario's law, ...); any float scenario field may be
   named by its dotted key. Default search range 0.1x to 10x of the scenario's value on a log
   scale; ``"k1=0.1:10"`` (or ``"k1=0.1:10:linear"``) overrides it.
 - **Optimiser**: Optuna's TPE sampler (seeded, with its constraint handling). The first trial
@@ -40,10 +40,10 @@ PARAMETERS = {
     "k1": "kinematic.k1",
     "k2": "kinematic.k2",
     "k3": "kinematic.k3",
-    "alpha": "controller.alpha",
-    "beta": "controller.beta",
-    "c": "controller.c",
-    "k": "controller.k",
+    "alpha": "controller.{kind}.alpha",
+    "beta": "controller.{kind}.beta",
+    "c": "controller.{kind}.c",
+    "k": "controller.{kind}.k",
     "gain": "estimator.gain",
     "width": "estimator.width",
 }
@@ -191,7 +191,7 @@ def search_params(base: Scenario, names: Sequence[str], ranges: Sequence[str] | 
         raise TuneError(f"--range names {', '.join(map(repr, unknown))}, which is not in --params ({', '.join(names)})")
     out, seen = [], set()
     for name in names:
-        key = PARAMETERS.get(name, name)
+        key = PARAMETERS.get(name, name).replace("{kind}", str(data.get("controller", {}).get("kind")))
         if "." not in key:
             note = " (the exponents p, q, g, h are odd integers and are not tuned)" if name in ("p", "q", "g", "h") else ""
             raise TuneError(f"unknown parameter {name!r}{note}; allowed: {', '.join(PARAMETERS)}, or a dotted scenario key")

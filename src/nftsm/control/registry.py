@@ -1,0 +1,284 @@
+"""The registry of speed-loop laws: one table says which laws exist, and the scenario schema,
+the lowering, the kernel, ``compare``, sweeps, the CLI and the docs read it.
+
+A law is a :class:`Law`: its name, its settings model (its own fields only, the table
+``[controller.<name>]`` of a scenario), how those settings become numbers for the kernel, its
+own state, and its compiled speed-loop function. Every built-in law lives in its own module of
+:mod:`nftsm.control.laws`, found here by name; a law from outside the package is added with
+:func:`register_law` (or through the entry-point group ``nftsm.laws``).
+
+The speed-loop contract
+-----------------------
+A speed-loop law acts on the speed errors ``e = V - V_c`` of eq (13) and returns the rates it
+commands for them; the closed loop does the rest, the same for every law (eq (19)):
+
+.. math:: \\tau = E^{-1}\\big(\\dot V_c + \\dot e^{*} - \\hat\\delta\\big)
+
+with :math:`\\hat\\delta` the estimator's output. Its signature (all floats are float64)::
+
+    law(t, e1, e2, state, settings, state_rate, out) -> event
+
+``t`` time (s); ``e1, e2`` the speed errors (m/s, rad/s); ``state`` the law's own state
+(read-only, ``len(state_names)`` values); ``settings`` the law's lowered settings (read-only);
+``state_rate`` written with the rate of ``state``; ``out`` (4 values) written with the commanded
+error rates ``(e1*', e2*')`` and two sliding variables ``(s1, s2)`` for the record (write 0 if
+the law has none). It returns 0.0, or a nonzero event when it met a singularity (the run then
+stops with :class:`~nftsm.errors.SingularControl`). It must not allocate. Under sampled control
+the closed loop advances ``state`` by forward Euler once per sample; under continuous control
+it is integrated with the plant.
+"""
+
+from __future__ import annotations
+
+import importlib
+import pkgutil
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+from numba import cfunc, float64, types
+from pydantic import BaseModel
+
+from nftsm.control.settings import NoSettings
+from nftsm.errors import LawRegistrationError, ScenarioError
+
+SPEED_LOOP_SIGNATURE = float64(
+    float64, float64, float64, types.float64[::1], types.float64[::1], types.float64[::1], types.float64[::1]
+)
+"""numba signature of a compiled speed-loop law: ``(t, e1, e2, state, settings, state_rate, out) -> event``."""
+
+ENTRY_POINT_GROUP = "nftsm.laws"
+
+
+def lower_numeric_fields(settings: BaseModel) -> list[float]:
+    """The default lowering: every field of ``settings``, in order, as a float (bools as 0/1)."""
+    values = []
+    for name in type(settings).model_fields:
+        value = getattr(settings, name)
+        if isinstance(value, bool) or isinstance(value, int | float):
+            values.append(float(value))
+        else:
+            raise LawRegistrationError(
+                f"settings field {name!r} = {value!r} is not a number: give register_law a 'lower' function "
+                "that turns the settings into numbers"
+            )
+    return values
+
+
+def _no_initial_state(settings: BaseModel, e1: float, e2: float) -> list[float]:
+    return []
+
+
+@dataclass(frozen=True)
+class Law:
+    """One speed-loop law of the registry.
+
+    Attributes
+    ----------
+    name : str
+        Its ``controller.kind``.
+    speed_loop : callable
+        The speed-loop function of the contract above: a numba ``njit`` function (compiled
+        into the kernel) or plain Python (``compiled = False``; usable by
+        :class:`~nftsm.Controller` only).
+    settings : type of pydantic.BaseModel
+        Its settings model, the table ``[controller.<name>]``; every field has a default.
+    lower : callable
+        ``lower(settings) -> sequence of float``: the ``settings`` array the law receives.
+    state_names : tuple of str
+        Names of its own state's components (may be empty).
+    initial_state : callable
+        ``initial_state(settings, e1, e2) -> sequence of float``: its state at t = 0 given the
+        initial speed errors.
+    description : str
+        One line for the docs and ``--help``.
+    ideal_velocity : bool
+        The law commands speeds, not torques: the plant is eq (4) driven by eq (7) (the
+        ``kinematic_only`` reference law).
+    observer_gain : callable or None
+        ``observer_gain(settings) -> float``: the bandwidth of the closed loop's disturbance
+        observer the law runs with (``nftsm_robust``); None for none.
+    singularity : str
+        What the law's nonzero event means, for the error message; ``{settings}`` in it stands
+        for the law's settings (e.g. ``{settings.limit:g}``).
+    compiled : bool
+        Whether ``speed_loop`` is numba-compiled (it then runs in every simulation path).
+    """
+
+    name: str
+    speed_loop: Callable
+    settings: type[BaseModel] = NoSettings
+    lower: Callable[[Any], Sequence[float]] = lower_numeric_fields
+    state_names: tuple[str, ...] = ()
+    initial_state: Callable[[Any, float, float], Sequence[float]] = _no_initial_state
+    description: str = ""
+    ideal_velocity: bool = False
+    observer_gain: Callable[[Any], float] | None = None
+    singularity: str = "the law met a singularity"
+    compiled: bool = True
+    _pointer: list = field(default_factory=list, repr=False, compare=False)
+
+    def function_pointer(self):
+        """The law compiled as a C callback of :data:`SPEED_LOOP_SIGNATURE` (cached on disk).
+
+        The kernel receives it as a first-class function argument, whose numba type depends
+        on the signature only, so the kernel's own disk cache serves every law.
+        """
+        if not self.compiled:
+            raise ScenarioError(
+                f"controller.kind={self.name!r} is a plain-Python law: it runs in nftsm.Controller only, "
+                "not in simulate, batches or sweeps (register a numba-compiled function to run it there)"
+            )
+        if not self._pointer:
+            python_function = getattr(self.speed_loop, "py_func", self.speed_loop)
+            self._pointer.append(cfunc(SPEED_LOOP_SIGNATURE, cache=True, error_model="numpy")(python_function))
+        return self._pointer[0]
+
+    def default_settings(self) -> BaseModel:
+        """The settings with every field at its default."""
+        return self.settings()
+
+
+_LAWS: dict[str, Law] = {}
+_BUILT_INS_LOADED: list[bool] = []
+
+
+def _load_built_ins() -> None:
+    if _BUILT_INS_LOADED:
+        return
+    _BUILT_INS_LOADED.append(True)
+    from nftsm.control import laws
+
+    importlib.import_module("nftsm.control.laws.nftsm")  # the paper's law first
+    for module in pkgutil.iter_modules(laws.__path__, "nftsm.control.laws."):
+        importlib.import_module(module.name)
+    from importlib.metadata import entry_points
+
+    for entry in entry_points(group=ENTRY_POINT_GROUP):
+        entry.load()  # the module registers its laws on import
+
+
+def _check_name(name: str) -> None:
+    if not (isinstance(name, str) and name.isidentifier() and name.islower()):
+        raise LawRegistrationError(f"a law name must be a lower-case Python identifier (it is a TOML table name); got {name!r}")
+
+
+def register_law(
+    name: str,
+    law: Callable,
+    settings: type[BaseModel] | None = None,
+    *,
+    lower: Callable[[Any], Sequence[float]] | None = None,
+    state_names: Sequence[str] = (),
+    initial_state: Callable[[Any, float, float], Sequence[float]] | None = None,
+    description: str = "",
+    ideal_velocity: bool = False,
+    observer_gain: Callable[[Any], float] | None = None,
+    singularity: str = "the law met a singularity",
+    replace: bool = False,
+) -> Law:
+    """Add a speed-loop law to the registry, selectable as ``controller.kind = name``.
+
+    Parameters
+    ----------
+    name : str
+        Lower-case identifier; the scenario's ``controller.kind`` and table ``[controller.<name>]``.
+    law : callable
+        The speed-loop function of the module's contract. A numba ``njit`` function runs in
+        :func:`~nftsm.simulate`, batches, ``compare``, sweeps and :class:`~nftsm.Controller`;
+        a plain Python function in :class:`~nftsm.Controller` only (it is not compiled).
+    settings : type of pydantic.BaseModel, optional
+        The law's settings model (subclass :class:`LawSettings`); every field needs a default.
+    lower : callable, optional
+        ``lower(settings) -> list of float``; default: every field as a float, in order.
+    state_names : sequence of str, optional
+        The law's own state components.
+    initial_state : callable, optional
+        ``initial_state(settings, e1, e2) -> list of float``; default zeros.
+    description : str, optional
+        One line for the docs.
+    ideal_velocity, observer_gain, singularity
+        See :class:`Law`.
+    replace : bool, optional
+        Allow replacing a registered law of the same name.
+
+    Returns
+    -------
+    Law
+        The registered entry.
+
+    Raises
+    ------
+    LawRegistrationError
+        A bad name, a name already taken (without ``replace``), a settings model whose fields
+        lack defaults, or a state of the wrong length.
+    """
+    _load_built_ins()
+    _check_name(name)
+    if name in _LAWS and not replace:
+        raise LawRegistrationError(f"a law named {name!r} is registered already; pass replace=True to replace it")
+    if not callable(law):
+        raise LawRegistrationError(f"law must be a function; got {law!r}")
+    settings = settings or NoSettings
+    if not (isinstance(settings, type) and issubclass(settings, BaseModel)):
+        raise LawRegistrationError(f"settings must be a pydantic model class; got {settings!r}")
+    try:
+        defaults = settings()
+    except Exception as error:
+        raise LawRegistrationError(f"every field of {settings.__name__} needs a default (an absent table means defaults): {error}") from None
+    names = tuple(state_names)
+    initial = initial_state or (lambda s, e1, e2: [0.0] * len(names))
+    start = list(initial(defaults, 0.0, 0.0))
+    if len(start) != len(names):
+        raise LawRegistrationError(f"initial_state gives {len(start)} values for {len(names)} state names {list(names)}")
+    entry = Law(
+        name=name, speed_loop=law, settings=settings, lower=lower or lower_numeric_fields, state_names=names,
+        initial_state=initial, description=description, ideal_velocity=ideal_velocity, observer_gain=observer_gain,
+        singularity=singularity, compiled=hasattr(law, "py_func"),
+    )
+    entry.lower(defaults)  # fails now, not in the middle of a study
+    _LAWS[name] = entry
+    return entry
+
+
+def get_law(name: str) -> Law:
+    """The registered law called ``name``.
+
+    Raises
+    ------
+    ScenarioError
+        No such law; the message lists the registered ones.
+    """
+    _load_built_ins()
+    try:
+        return _LAWS[name]
+    except (KeyError, TypeError):
+        raise ScenarioError(f"controller.kind: no law named {name!r}; registered laws: {', '.join(law_names())}") from None
+
+
+def law_names() -> tuple[str, ...]:
+    """Names of every registered law, built-in first, in registration order."""
+    _load_built_ins()
+    return tuple(_LAWS)
+
+
+def load_law_reference(reference: str) -> Law:
+    """Import ``module:function`` and register that function as a law named after it.
+
+    The module may instead register the law itself on import (``register_law``); then the
+    name after the colon is the registered name.
+    """
+    module_name, sep, attribute = reference.partition(":")
+    if not sep or not module_name or not attribute:
+        raise ScenarioError(f"a law reference looks like module:function; got {reference!r}")
+    try:
+        module = importlib.import_module(module_name)
+    except ImportError as error:
+        raise ScenarioError(f"cannot import the module of law {reference!r}: {error}") from None
+    if attribute in law_names():
+        return get_law(attribute)
+    function = getattr(module, attribute, None)
+    if function is None:
+        raise ScenarioError(f"module {module_name!r} has no attribute {attribute!r} (law {reference!r})")
+    settings = getattr(function, "settings", None)
+    return register_law(attribute, function, settings)
