@@ -35,8 +35,8 @@ def sweep(sweep_file, out, limit, chunk_size, resume, overwrite, workers, schedu
     summary.md, figures/ and, while running, parts/ (one Parquet file per finished chunk) and
     plan.json, so an interrupted sweep continues with --resume.
     """
-    from nftsm.errors import NftsmError
-    from nftsm.studies.sweep import SweepInterrupted, run_sweep
+    from nftsm.errors import NftsmError, SweepInterrupted
+    from nftsm.studies.sweep.execute import run_sweep
 
     try:
         outcome = run_sweep(

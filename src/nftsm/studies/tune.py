@@ -4,7 +4,7 @@ Each trial sets the tuned gains on every *condition* (the nominal scenario, plus
 variations of plant mass and inertia, ±20 %, and of the initial pose and speed errors, ±0.1 of
 their value per component) and runs them as one :func:`~nftsm.simulation.batch.simulate_metrics` batch.
 
-- **Objective**: a metric (or alias, see :data:`nftsm.studies.sweep.METRIC_ALIASES`: ``itae`` is
+- **Objective**: a metric (or alias, see :data:`nftsm.studies.sweep.chunks.METRIC_ALIASES`: ``itae`` is
   ``itae_pose = itae_x_e + itae_y_e + itae_theta_e``), aggregated over the conditions by its
   mean (default) or its maximum (worst case). It is minimised.
 - **Constraints**: ``"metric<=value"`` or ``"metric>=value"``, required in *every* condition
@@ -33,7 +33,9 @@ from typing import Any
 
 from nftsm.errors import TuneError
 from nftsm.scenario.schema import Scenario, ScenarioError, load_scenario
-from nftsm.studies.sweep import METRIC_ALIASES, Sweep, _check_axes, add_derived_metrics, build_plan, parse_sweep, resolve_metric
+from nftsm.studies.sweep.chunks import METRIC_ALIASES, add_derived_metrics, resolve_metric
+from nftsm.studies.sweep.plan import Sweep, build_plan, check_axes
+from nftsm.studies.sweep.spec import parse_sweep
 
 #: Short parameter names and the scenario fields they tune.
 PARAMETERS = {
@@ -226,7 +228,7 @@ def default_conditions(base: Scenario, n: int, seed: int = 0) -> list[dict[str, 
 
     The variations draw the plant mass and inertia uniformly within ±20 % and each component of
     the initial pose and speed errors uniformly within ±0.1 of its value (a
-    :mod:`nftsm.studies.sweep` ``monte_carlo`` plan, so the draws are the same on every machine).
+    :mod:`nftsm.studies.sweep.plan` ``monte_carlo`` plan, so the draws are the same on every machine).
 
     Parameters
     ----------
@@ -261,7 +263,7 @@ def default_conditions(base: Scenario, n: int, seed: int = 0) -> list[dict[str, 
         },
     })
     sweep = Sweep(spec=spec, base=base, source="<tune conditions>")
-    _check_axes(sweep)
+    check_axes(sweep)
     plan = build_plan(sweep)
     return [{}] + [plan.overrides(i) for i in range(plan.n_runs)]
 
