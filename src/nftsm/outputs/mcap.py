@@ -383,10 +383,7 @@ SCHEMAS: Mapping[str, str] = MappingProxyType({name: full_definition(name) for n
 """Complete ``ros2msg`` schema text of each message type used, keyed ``pkg/msg/Type``."""
 
 ODOMETRY_DEFINITION = SCHEMAS["nav_msgs/msg/Odometry"]
-PATH_DEFINITION = SCHEMAS["nav_msgs/msg/Path"]
 TWIST_DEFINITION = SCHEMAS["geometry_msgs/msg/Twist"]
-JOINT_STATE_DEFINITION = SCHEMAS["sensor_msgs/msg/JointState"]
-FLOAT64_MULTI_ARRAY_DEFINITION = SCHEMAS["std_msgs/msg/Float64MultiArray"]
 TF_MESSAGE_DEFINITION = SCHEMAS["tf2_msgs/msg/TFMessage"]
 
 

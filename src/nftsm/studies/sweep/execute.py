@@ -242,7 +242,7 @@ def run_sweep(
     table = merge_parts(out, plan, n_target)
     runs_path = out / "runs.parquet"
     write_parquet(runs_path, table)
-    summary = summarize(table, plan, summary_spec, n_target=n_target)
+    summary = summarize(table, plan, summary_spec)
     write_atomic(out / "summary.md", summary)
     files = [out / "plan.json", runs_path, out / "summary.md"]
     if figures:

@@ -106,6 +106,14 @@ def _finite(name: str, value: float) -> float:
     return value
 
 
+def _ordered(low: float, high: float) -> None:
+    """ValueError unless ``low`` and ``high`` are finite numbers with ``low < high``."""
+    _finite("low", low)
+    _finite("high", high)
+    if not low < high:
+        raise ValueError(f"bad range: low must be < high; got low={low!r}, high={high!r}")
+
+
 class RangeSpec(_Spec):
     """A continuous range ``[low, high)`` of the ``random`` and ``latin_hypercube`` samplers."""
 
@@ -115,10 +123,7 @@ class RangeSpec(_Spec):
 
     @model_validator(mode="after")
     def _check(self):
-        _finite("low", self.low)
-        _finite("high", self.high)
-        if not self.low < self.high:
-            raise ValueError(f"bad range: low must be < high; got low={self.low!r}, high={self.high!r}")
+        _ordered(self.low, self.high)
         if self.scale == "log" and self.low <= 0:
             raise ValueError(f"bad range: scale='log' needs low > 0; got low={self.low!r}")
         return self
@@ -140,10 +145,7 @@ class GridRangeSpec(_Spec):
 
     @model_validator(mode="after")
     def _check(self):
-        _finite("low", self.low)
-        _finite("high", self.high)
-        if not self.low < self.high:
-            raise ValueError(f"bad range: low must be < high; got low={self.low!r}, high={self.high!r}")
+        _ordered(self.low, self.high)
         if self.num < 2:
             raise ValueError(f"num must be >= 2 (for one value write a list); got num={self.num}")
         if self.scale == "log" and self.low <= 0:
@@ -166,10 +168,7 @@ class Uniform(_Spec):
 
     @model_validator(mode="after")
     def _check(self):
-        _finite("low", self.low)
-        _finite("high", self.high)
-        if not self.low < self.high:
-            raise ValueError(f"bad range: low must be < high; got low={self.low!r}, high={self.high!r}")
+        _ordered(self.low, self.high)
         return self
 
     def draw(self, rng: np.random.Generator) -> float:

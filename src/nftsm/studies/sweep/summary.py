@@ -27,13 +27,11 @@ def _fmt(value: Any) -> str:
 
 def _ranking(values: np.ndarray, direction: str) -> np.ndarray:
     finite = np.flatnonzero(np.isfinite(values))
-    order = np.argsort(values[finite], kind="stable")
-    if direction == "maximize":
-        order = np.argsort(-values[finite], kind="stable")
+    order = np.argsort(-values[finite] if direction == "maximize" else values[finite], kind="stable")
     return finite[order]
 
 
-def summarize(table, plan: Plan, summary: SummarySpec | None = None, *, n_target: int | None = None) -> str:
+def summarize(table, plan: Plan, summary: SummarySpec | None = None) -> str:
     """Markdown summary: divergences, 5/50/95 % quantiles of key metrics, the best runs.
 
     Parameters
@@ -43,8 +41,6 @@ def summarize(table, plan: Plan, summary: SummarySpec | None = None, *, n_target
     plan : Plan
     summary : SummarySpec, optional
         Defaults to the sweep's ``[summary]``.
-    n_target : int, optional
-        Requested runs (to say when ``limit`` cut the sweep).
 
     Returns
     -------
