@@ -1,8 +1,11 @@
 """Compare torque laws on one scenario: same reference, seed, disturbance and conditions.
 
 Each law is run on the scenario as given; its chattering is measured on a second run with the
-law sampled and held at ``sample_rate`` (PAPER_NOTES item 16: under continuous control RK4
-stages hide a switching law's chattering), unless the scenario is already sampled.
+law sampled and held at ``sample_rate`` (docs/paper-decisions.md#d16: under continuous control
+RK4 stages hide a switching law's chattering), unless the scenario is already sampled.
+
+Every law subtracts the scenario's estimator output (``estimator.kind``, the paper's RBF network
+by default), so each row is labelled with the estimator it ran with (column ``estimator``).
 """
 
 from __future__ import annotations
@@ -19,11 +22,23 @@ from nftsm.studies.paper import metrics_table_csv, metrics_table_markdown
 
 DEFAULT_CONTROLLERS = ("nftsm", "nftsm_robust", "pi_smc", "smc", "super_twisting", "pid")
 COLUMNS = (
-    "controller", "status", "iae_x_e", "iae_y_e", "iae_theta_e", "ise_x_e", "ise_y_e", "ise_theta_e",
+    "controller", "estimator", "status", "iae_x_e", "iae_y_e", "iae_theta_e", "ise_x_e", "ise_y_e", "ise_theta_e",
     "itae_x_e", "itae_y_e", "itae_theta_e", "iae_e1", "iae_e2", "settle_x_e", "settle_y_e", "settle_theta_e",
     "settle_e1", "settle_e2", "residual_x_e", "residual_y_e", "residual_theta_e", "residual_e1", "residual_e2",
     "max_abs_tau", "effort", "chattering_tau1", "chattering_tau2",
 )
+
+
+def estimator_label(scenario: Scenario) -> str:
+    """The disturbance estimate a law of ``scenario`` subtracts: ``rbf(e)``, ``none``, ...
+
+    ``nftsm_robust`` adds its disturbance observer to the scenario's estimator.
+    """
+    estimator = scenario.estimator
+    parts = [f"rbf({', '.join(estimator.inputs)})"] if estimator.kind == "rbf" else []
+    if scenario.controller.kind == "nftsm_robust":
+        parts.append("observer")
+    return " + ".join(parts) or "none"
 
 
 @dataclass(frozen=True)
@@ -58,7 +73,7 @@ def compare(scenario: Scenario, controllers=DEFAULT_CONTROLLERS, sample_rate: fl
     rows, results = [], {}
     for kind in controllers:
         law = scenario.with_overrides({"controller.kind": kind})
-        row = {"controller": kind, "status": "ok"}
+        row = {"controller": kind, "estimator": estimator_label(law), "status": "ok"}
         try:
             result = simulate(law)
             results[kind] = result
@@ -76,7 +91,9 @@ def compare(scenario: Scenario, controllers=DEFAULT_CONTROLLERS, sample_rate: fl
         f"Chattering index: total variation of each torque per second on a 1 ms grid, every law sampled and held at "
         f"{1.0 / sample_time:g} Hz (N m/s). Residual: RMS over the last half of the run. Settle: first time after which "
         f"|error| stays below 0.01 (pose) or 0.001 (speed). Scenario: {scenario.name}, disturbance "
-        f"{'+'.join(scenario.disturbance.kinds) or 'none'}, control {scenario.simulation.control}."
+        f"{'+'.join(scenario.disturbance.kinds) or 'none'}, control {scenario.simulation.control}. Estimator subtracted by "
+        f"every law: {estimator_label(scenario.with_overrides({'controller.kind': 'nftsm'}))} (nftsm_robust adds its "
+        f"observer; column estimator)."
     )
     return Comparison(rows=rows, results=results, note=note)
 
@@ -88,7 +105,7 @@ def write_comparison(comparison: Comparison, out: str | Path, formats=("png",)) 
     out = Path(out)
     files = []
     write_atomic(out / "metrics.csv", metrics_table_csv(comparison.rows))
-    short = ("controller", "status", "iae_x_e", "iae_y_e", "iae_theta_e", "settle_e1", "settle_e2", "residual_e1",
+    short = ("controller", "estimator", "status", "iae_x_e", "iae_y_e", "iae_theta_e", "settle_e1", "settle_e2", "residual_e1",
              "residual_e2", "max_abs_tau", "effort", "chattering_tau1", "chattering_tau2")
     write_atomic(out / "metrics.md", metrics_table_markdown(comparison.rows, short) + "\n" + comparison.note + "\n")
     files += [out / "metrics.csv", out / "metrics.md"]
