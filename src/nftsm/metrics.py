@@ -2,7 +2,7 @@
 
 Integrals use the trapezoidal rule on the result's grid. The chattering index is the total
 variation of a torque per second of simulated time, measured on a stated common grid so that
-runs with different steps compare (PAPER_NOTES item 16: compare it under sampled control).
+runs with different steps compare (docs/paper-decisions.md#d16: compare it under sampled control).
 """
 
 from __future__ import annotations

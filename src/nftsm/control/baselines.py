@@ -38,7 +38,7 @@ def switching(s: float, kind: int, boundary_layer: float) -> float:
 
 @compiled
 def pi_smc_acceleration(e, e_integral, v_c_rate, c, k, switch_kind, boundary_layer):
-    r"""The P-I sliding-mode comparison law of the paper's Figures 8-9 (PAPER_NOTES item 17).
+    r"""The P-I sliding-mode comparison law of the paper's Figures 8-9 (docs/paper-decisions.md#d17).
 
     The paper shows its torques but never defines it; the package uses a standard choice:
 

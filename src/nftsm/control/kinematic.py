@@ -53,7 +53,7 @@ def backstepping_velocity_rate(
                        + k_3\dot v_r\sin\theta_e + k_3 v_r\dot\theta_e\cos\theta_e
 
     The paper's second line drops :math:`\dot v_r, \dot\omega_r` ("if v_r, w_r are constants"):
-    pass zero rates to get it (PAPER_NOTES item 6). The error rates come from eq (6) with the
+    pass zero rates to get it (docs/paper-decisions.md#d6). The error rates come from eq (6) with the
     actual ``v, w``, so there is no algebraic loop.
     """
     s = math.sin(theta_e)

@@ -4,7 +4,7 @@ Symbols are the paper's: ``e`` speed error (13), ``alpha, beta > 0``, positive o
 ``p, q, g, h`` with ``1 < p/q < 2``.
 
 The controller never evaluates the surface ``s`` of eq (16) to switch on it: it imposes the
-on-surface dynamics (17), ``e' = f(e)``, by inverting the model (PAPER_NOTES item 9). The
+on-surface dynamics (17), ``e' = f(e)``, by inverting the model (docs/paper-decisions.md#d9). The
 surface is still computed for reporting.
 """
 

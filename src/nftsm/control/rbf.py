@@ -3,7 +3,7 @@ r"""RBF neural-network disturbance estimator, eqs (20)-(23), with the adaptive l
 One network per speed channel ``i``; its input is the speed error :math:`x_i = e_i` (as in the
 paper) or a configured vector (``estimator.inputs``, e.g. ``v, w, sin_theta, cos_theta, e``:
 the paper's own :math:`\delta(q, \dot q, t)` arguments), its output :math:`\hat\delta_i = \hat W_i^{\mathsf T} H_i(e_i)`, and its weights adapt as
-:math:`\dot{\hat W}_i = F_i H_i(e_i)\, e_i` (PAPER_NOTES item 11).
+:math:`\dot{\hat W}_i = F_i H_i(e_i)\, e_i` (docs/paper-decisions.md#d11).
 
 Kernels (eq (21)):
 
@@ -12,8 +12,8 @@ Kernels (eq (21)):
 ``literal``
     :math:`h_{ij} = \exp(-|x_i - c_{ij}| / (2 b_{ij}^2))`, eq (21) as printed (no square).
 
-Because the input is ``e`` alone, the network cannot represent a disturbance that depends on
-``t`` or ``theta`` (PAPER_NOTES item 12): expect it to change little.
+With the paper's centres, width and gain the network changes a disturbed run little; that comes
+from its node placement, width and gain more than from its input (docs/paper-decisions.md#d12).
 """
 
 from __future__ import annotations

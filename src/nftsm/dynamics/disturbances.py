@@ -10,7 +10,7 @@ r"""Bounded disturbance models :math:`\tau_d(t)`, entering the speeds through
     :math:`A \odot (\sin(t+\phi_1),\ \cos(t+\phi_2),\ \sin(2t+\phi_3))`, default
     ``A = (0.5, 0.5, 0.2)``, ``phi = 0``. Section 5 of
     the paper never states its disturbance (section 3 sets it to zero); this is the package's
-    documented bounded default (PAPER_NOTES item 4).
+    documented bounded default (docs/paper-decisions.md#d4).
 ``constant``
     a constant vector.
 ``step``

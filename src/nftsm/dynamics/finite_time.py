@@ -1,7 +1,7 @@
 r"""Finite settling time of the NFTSM speed-error dynamics, eqs (17) and (18).
 
 On the sliding surface (16) the controller (19) imposes, channel by channel, the speed-error
-dynamics of eq (17) read correctly (PAPER_NOTES item 9):
+dynamics of eq (17) read correctly (docs/paper-decisions.md#d9):
 
 .. math::
 
@@ -23,7 +23,7 @@ which is finite because ``rho < 1``. Three evaluations are provided:
   For ``g < h`` (the paper's own case g = 1, h = 3) its parameter ``B`` is negative, the
   argument has ``|z| > 1`` for small ``|e0|``, and scipy's analytic continuation returns
   ``T`` plus a constant independent of ``e0`` (about 3.9991 s for the paper's exponents and
-  alpha = beta = 1; PAPER_NOTES item 13). For ``g == h`` it is undefined (``B`` and ``C``
+  alpha = beta = 1; docs/paper-decisions.md#d13). For ``g == h`` it is undefined (``B`` and ``C``
   divide by ``g - h``).
 * :func:`settle_time_quadrature` -- adaptive quadrature of the defining integral.
 * :func:`settle_time_closed_form` -- a correct closed form (an incomplete beta integral /

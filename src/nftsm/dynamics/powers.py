@@ -1,7 +1,7 @@
 """Sign-preserving fractional powers.
 
 The paper's exponents g/h, q/p are ratios of odd integers, so ``x**(g/h)`` is meant as the
-real odd root, which is negative for negative ``x`` (PAPER_NOTES item 8). A plain
+real odd root, which is negative for negative ``x`` (docs/paper-decisions.md#d8). A plain
 ``x ** a`` in floating point returns NaN for ``x < 0``; every fractional power in the package
 goes through :func:`sig_power` instead.
 """

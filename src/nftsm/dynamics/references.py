@@ -19,7 +19,7 @@ Kinds (integer codes, used by the compiled kernel):
     ``x = speed t cos(heading)``, ``y = speed t sin(heading)``.
 ``circle``
     constant ``v_r = speed``, ``w_r = angular_speed`` (the paper's 2 and 5, radius 0.4 m),
-    starting at the origin heading along +x (PAPER_NOTES item 5, first reading).
+    starting at the origin heading along +x (docs/paper-decisions.md#d5, first reading).
 ``sine``
     ``x = speed t``, ``y = amplitude sin(frequency t)`` (the paper's path with 1, 1, 1).
 ``figure8``

@@ -7,7 +7,7 @@ and any reference code call the same lines.
 Symbols follow the paper: ``R`` half the axle length (m), ``r`` wheel radius (m), ``m`` mass
 (kg), ``I`` yaw inertia about the centre (kg m^2), ``tau1, tau2`` the wheel torques (N m).
 
-Wheel labels (PAPER_NOTES item 3): the third row of the paper's B is ``(R, -R)``, so
+Wheel labels (docs/paper-decisions.md#d3): the third row of the paper's B is ``(R, -R)``, so
 ``tau1 > tau2`` turns the robot counter-clockwise; physically ``tau1`` is then the *right*
 wheel, although the paper calls it the left one. The package keeps the paper's E (``tau1`` is
 its first column) and labels torques ``tau1``/``tau2``.
@@ -142,7 +142,7 @@ def full_model_acceleration(
     I: float,
     constraint_sign: float,
 ) -> tuple[float, float, float]:
-    r"""Full planar model, eq (26) corrected (PAPER_NOTES item 2).
+    r"""Full planar model, eq (26) corrected (docs/paper-decisions.md#d2).
 
     .. math::
 

@@ -23,7 +23,7 @@ from nftsm.scenario.schema import Scenario
 def rbf_centres(scenario: Scenario) -> np.ndarray:
     """RBF centres, shape ``(2, nodes, inputs)``: ``default_rng(seed).uniform(low, high, size)``.
 
-    Row ``i`` holds the centres of the network for ``e_i`` (PAPER_NOTES item 11); with the
+    Row ``i`` holds the centres of the network for ``e_i`` (docs/paper-decisions.md#d11); with the
     paper's single input this is ``default_rng(seed).uniform(-2, 2, size=(2, nodes))``.
     """
     est = scenario.estimator
@@ -142,7 +142,7 @@ def build_parameters(scenario: Scenario) -> np.ndarray:
 
 
 def initial_state(scenario: Scenario, params: np.ndarray) -> np.ndarray:
-    """State at t = 0 reproducing the scenario's initial errors (PAPER_NOTES item 7).
+    """State at t = 0 reproducing the scenario's initial errors (docs/paper-decisions.md#d7).
 
     The pose error ``(x_e, y_e, theta_e)`` is in the robot frame of eq (5): the robot's heading
     is ``theta = theta_r - theta_e`` and its position ``p = p_r - Rot(theta) (x_e, y_e)``. Its

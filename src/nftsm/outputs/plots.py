@@ -2,7 +2,7 @@
 
 Each function takes a :class:`~nftsm.result.Result` (and optionally an ``ax``) and returns the
 matplotlib Figure; nothing here simulates. Torque labels follow the paper (``tau1`` is the
-first column of E; PAPER_NOTES item 3: physically the right wheel).
+first column of E; docs/paper-decisions.md#d3: physically the right wheel).
 """
 
 from __future__ import annotations

@@ -158,7 +158,7 @@ def _read_reference_csv(file: str):
 
 
 class InitialErrorSettings(_Settings):
-    """Initial errors at t = 0 (PAPER_NOTES item 7)."""
+    """Initial errors at t = 0 (docs/paper-decisions.md#d7)."""
 
     pose: tuple[float, float, float] = Field(
         (0.1, -0.2, -0.1), description="(x_e, y_e, theta_e) of eq (5) in the robot frame (m, m, rad)."
@@ -192,7 +192,7 @@ class ControllerSettings(_Settings):
     kind: Literal["nftsm", "nftsm_robust", "pi_smc", "smc", "super_twisting", "tsm", "ftsm", "pid", "kinematic_only"] = Field(
         "nftsm",
         description="'nftsm': eq (19)/(25); 'nftsm_robust': NFTSM plus a disturbance observer; 'pi_smc': the P-I sliding-mode "
-        "comparison law; 'smc', 'super_twisting', 'tsm', 'ftsm', 'pid': baselines (nftsm.control.baselines); "
+        "comparison law (not defined by the paper: a standard form, docs/paper-decisions.md#d17); 'smc', 'super_twisting', 'tsm', 'ftsm', 'pid': baselines (nftsm.control.baselines); "
         "'kinematic_only': ideal velocity tracking V = V_c (eq (4) driven by eq (7)).",
     )
     alpha: float = Field(1.0, description="nftsm: alpha of eq (16), > 0; paper: 1.")
@@ -246,7 +246,7 @@ class ControllerSettings(_Settings):
 class EstimatorSettings(_Settings):
     """RBF disturbance estimator, eqs (20)-(23) and (25)."""
 
-    kind: Literal["rbf", "none"] = Field("rbf", description="'rbf': the paper's network on input e; 'none': no estimate.")
+    kind: Literal["rbf", "none"] = Field("rbf", description="'rbf': the paper's network on input e, its estimate subtracted by every law; 'none': no estimate.")
     nodes: int = Field(5, description="Basis functions per channel, >= 1; paper: 5.")
     width: float = Field(0.2, description="Basis width b (same unit as e), > 0; paper: 0.2.")
     centre_range: tuple[float, float] = Field((-2.0, 2.0), description="Centres drawn uniformly in (low, high); paper: (-2, 2).")

@@ -17,7 +17,7 @@ The model
   of radius ``r``: it touches the floor at one point under the hub (a cylinder touches along its
   width and scrubs when the robot turns, a yaw resistance the paper's model does not have); a
   cylinder of radius ``r`` is drawn for looks.
-* **Wheel labels (PAPER_NOTES item 3).** Actuator 0, ``tau1_right``, drives the *right* wheel and
+* **Wheel labels (docs/paper-decisions.md#d3).** Actuator 0, ``tau1_right``, drives the *right* wheel and
   actuator 1, ``tau2_left``, the left one: with ``E = [[1/(m r), 1/(m r)], [R/(I r), -R/(I r)]]``
   ``tau1 > tau2`` turns the robot counter-clockwise, which is what a stronger right wheel does.
   Both are ``<motor>`` actuators, gear 1, unlimited control.

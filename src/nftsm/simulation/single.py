@@ -4,7 +4,7 @@ scipy's ``solve_ivp`` (continuous control), both on the functions of :mod:`nftsm
 Sampled control (a digital controller): every ``sample_time`` the law reads the state, its
 torques are held until the next sample, and its own state (RBF weights, integrals) advances by
 one forward-Euler step of its update law. Continuous control evaluates the law at every RK4
-stage, as the paper's continuous-time analysis assumes (PAPER_NOTES items 15-16 explain why
+stage, as the paper's continuous-time analysis assumes (docs/paper-decisions.md#d15 and #d16 explain why
 chattering must be judged under sampled control).
 
 A run stops with :class:`SimulationDiverged`, giving the time and the state, as soon as a state

@@ -1,7 +1,7 @@
 """The paper's simulation section reproduced: both readings of §5, with and without the
 disturbance, the NFTSM + RBF law and the P-I SMC, Figures 2-9, a metrics table and a summary.
 
-Section 5 contradicts itself (PAPER_NOTES item 5), so it is run twice: ``sine`` (the path
+Section 5 contradicts itself (docs/paper-decisions.md#d5), so it is run twice: ``sine`` (the path
 ``x_r = t, y_r = sin t``) and ``circle`` (constant ``v_r = 2, w_r = 5``). Chattering is compared
 with both laws sampled and held at 1 kHz (item 16); the continuous-control runs are kept in the
 table to show how much RK4 stages hide.
