@@ -25,9 +25,10 @@ FENCE = re.compile(r"^```(\w*)[^\n]*\n(.*?)^```", re.M | re.S)
 
 # (pattern a command line matches, reason it is not run)
 SKIPPED = [
-    (r"^python3\.11 -m venv ", "creates a virtual environment and installs the package (what CI does)"),
+    (r"^(python3\.11 -m venv |\. \.venv/bin/activate$|pip install )", "sets up a virtual environment and installs the package"),
+    (r"^python -m pytest\b", "runs this test suite"),
     (r"^nftsm paper\b", "reproduces the whole paper (all figures, about 11 s warm); its pieces run in the compare/run blocks"),
-    (r"^nftsm bench\b", "times solve_ivp and python-control against the kernel (minutes); tests/test_bench.py runs it quick"),
+    (r"^nftsm bench\b", "times solve_ivp and python-control against the kernel (minutes); tests/test_bench.py tests the benchmark code"),
 ]
 # (pattern, replacement or a function of the command): the short variant actually run
 SHORTER = [
@@ -57,8 +58,7 @@ def shell_commands(text: str) -> list[str]:
         line = " ".join((pending + line).split())
         pending = ""
         line = re.sub(r"\s+#.*$", "", line) if not line.startswith("#") else ""
-        if line:
-            commands.append(line)
+        commands += [part.strip() for part in line.split(" && ") if part.strip()]
     return commands
 
 
@@ -138,6 +138,8 @@ def test_every_skip_reason_is_used_and_every_command_is_planned():
 def test_shell_parser():
     text = "$ nftsm run a \\\n   --out x   # comment\n# only a comment\nnftsm sweep s --out o\n"
     assert shell_commands(text) == ["nftsm run a --out x", "nftsm sweep s --out o"]
+    assert shell_commands("python3.11 -m venv .venv && . .venv/bin/activate && nftsm paper") == [
+        "python3.11 -m venv .venv", ". .venv/bin/activate", "nftsm paper"]
     assert planned("nftsm sweep s --out o")[0] == "nftsm sweep s --out o --limit 4"
     assert planned("nftsm sweep s --limit 500 --out o")[0] == "nftsm sweep s --limit 4 --out o"
     assert planned("nftsm paper --out r")[0] is None
