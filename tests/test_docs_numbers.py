@@ -188,3 +188,21 @@ def test_full_model_with_the_printed_and_the_corrected_constraint():
     full, reduced = nftsm.simulate("paper-sine", {"robot.plant": "full"}), nftsm.simulate("paper-sine")
     assert printed("5e-8", max(np.abs(full[k] - reduced[k]).max() for k in ("x", "y")))
     assert math.isfinite(full["x"][-1])
+
+
+# --- MuJoCo against the ideal model (docs/mujoco.md)
+
+@pytest.mark.parametrize("disturbance", ["none", "paper"])
+def test_mujoco_table(disturbance):
+    pytest.importorskip("mujoco")
+    line = next(x for x in page("mujoco.md").splitlines() if x.startswith(f"| {disturbance} |"))
+    cells = [c.strip() for c in line.strip("|").split("|")][1:]
+    documented = [*cells[:3], *cells[3].split(", "), *cells[4].split(", ")]
+    sampled = {"disturbance.kind": disturbance, "simulation.control": "sampled"}
+    mujoco = nftsm.simulate("paper-sine", {**sampled, "robot.plant": "mujoco"})
+    ideal = nftsm.simulate("paper-sine", sampled)
+    measured = [np.abs(mujoco[k] - ideal[k]).max() for k in ("x", "y", "theta")]
+    for run in (mujoco, ideal):
+        measured += [np.abs(run[k][run.t > 5]).max() for k in ("x_e", "y_e", "theta_e")]
+    for text, value in zip(documented, measured, strict=True):
+        assert printed(text, value), (disturbance, text, value)
