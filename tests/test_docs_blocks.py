@@ -143,3 +143,17 @@ def test_shell_parser():
     assert planned("nftsm sweep s --out o")[0] == "nftsm sweep s --out o --limit 4"
     assert planned("nftsm sweep s --limit 500 --out o")[0] == "nftsm sweep s --limit 4 --out o"
     assert planned("nftsm paper --out r")[0] is None
+
+
+def test_decision_citations_resolve_to_anchors():
+    decisions = (ROOT / "docs" / "paper-decisions.md").read_text()
+    anchors = re.findall(r'^### <a id="d(\d+)"></a>D(\d+)\. ', decisions, re.M)
+    assert [int(a) for a, b in anchors] == list(range(1, 19)) and all(a == b for a, b in anchors)
+    sources = [*PAGES, *(ROOT / "src").rglob("*.py"), *(ROOT / "tests").glob("*.py")]
+    cited = set()
+    for path in sources:
+        text = path.read_text()
+        assert "PAPER_" "NOTES" not in text, path
+        cited |= {int(n) for n in re.findall(r"paper-decisions\.md#d(\d+)", text)}
+        cited |= {int(n) for n in re.findall(r"paper-decisions\.md#d\d+ and #d(\d+)", text)}
+    assert cited and cited <= set(range(1, 19))
