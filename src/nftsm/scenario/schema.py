@@ -158,7 +158,7 @@ def _read_reference_csv(file: str):
 
 
 class InitialErrorSettings(_Settings):
-    """Initial errors at t = 0 (PAPER_NOTES item 7)."""
+    """Initial errors at t = 0 (docs/paper-decisions.md#d7)."""
 
     pose: tuple[float, float, float] = Field(
         (0.1, -0.2, -0.1), description="(x_e, y_e, theta_e) of eq (5) in the robot frame (m, m, rad)."
@@ -210,7 +210,7 @@ class ControllerSettings(_Settings):
     kind: str = Field(
         "nftsm",
         description="The speed-loop law, a name in the law registry: 'nftsm' (the paper's, eq (19)/(25)), 'nftsm_robust', "
-        "'pi_smc' (the comparison law), 'smc', 'super_twisting', 'tsm', 'ftsm', 'pid', 'kinematic_only', or a law "
+        "'pi_smc' (the P-I comparison law; not defined by the paper: a standard form, docs/paper-decisions.md#d17), 'smc', 'super_twisting', 'tsm', 'ftsm', 'pid', 'kinematic_only', or a law "
         "registered with nftsm.register_law. Its fields are the table [controller.<kind>].",
     )
     vc_rate: Literal["exact", "paper"] = Field(
@@ -281,7 +281,7 @@ class ControllerSettings(_Settings):
 class EstimatorSettings(_Settings):
     """RBF disturbance estimator, eqs (20)-(23) and (25)."""
 
-    kind: Literal["rbf", "none"] = Field("rbf", description="'rbf': the paper's network on input e; 'none': no estimate.")
+    kind: Literal["rbf", "none"] = Field("rbf", description="'rbf': the paper's network on input e, its estimate subtracted by every law; 'none': no estimate.")
     nodes: int = Field(5, description="Basis functions per channel, >= 1; paper: 5.")
     width: float = Field(0.2, description="Basis width b (same unit as e), > 0; paper: 0.2.")
     centre_range: tuple[float, float] = Field((-2.0, 2.0), description="Centres drawn uniformly in (low, high); paper: (-2, 2).")
