@@ -23,9 +23,9 @@ from nftsm.kernel.closed_loop import (
     record_disturbance,
     record_sampled,
     reference_at,
-    sample_control,
     start_sensor_noise,
 )
+from nftsm.kernel.component import M_COMMAND1, M_COMMAND2, MEMORY, controller_advance, controller_sample, plant_advance
 from nftsm.kernel.jit import compiled, compiled_allocating
 
 STATUS_OK = 0
@@ -84,23 +84,29 @@ def rk4_trajectory(params, state0, n_steps, trace, weight_trace):
     dim = L.PLANT_DIM_FULL if params[L.P_PLANT_KIND] == L.PLANT_FULL else L.PLANT_DIM_REDUCED
     controller_rate = np.zeros(n - dim)
     queue = np.zeros((int(params[L.P_DELAY_SAMPLES]) + 1, 2))
-    status, step = _integrate(params, state, n_steps, trace, weight_trace, stages, signals, controller_rate, queue)
+    memory = np.zeros(MEMORY)
+    status, step = _integrate(params, state, n_steps, trace, weight_trace, stages, signals, controller_rate, queue, memory)
     return status, step, state
 
 
 @compiled
-def _integrate(params, state, n_steps, trace, weight_trace, stages, signals, controller_rate, queue):
+def _integrate(params, state, n_steps, trace, weight_trace, stages, signals, controller_rate, queue, memory):
     """The loop of :func:`rk4_trajectory` on caller-owned work arrays (no allocation).
 
     ``stages`` holds the stage state and ``k1..k4`` (shape ``(5, n)``); ``signals`` the record
     and a scratch buffer (shape ``(2, SIGNAL_BUFFER)``, zeroed); ``controller_rate`` the rate of the
-    controller's state at the last sample (sampled control). ``state`` is advanced in place.
+    controller's state at the last sample (sampled control); ``memory`` the controller's memory
+    (``MEMORY`` zeros, :mod:`nftsm.kernel.component`). ``state`` is advanced in place.
     Returns ``(status, step)``.
+
+    Sampled control is the controller and the plant of :mod:`nftsm.kernel.component`:
+    :func:`~nftsm.kernel.component.controller_sample` and
+    :func:`~nftsm.kernel.component.controller_advance` every ``SAMPLE_EVERY`` steps, and
+    :func:`~nftsm.kernel.component.plant_advance` (one RK4 step, input held) every step.
     """
     dt = params[L.P_DT]
     sampled = params[L.P_CONTROL_SAMPLED] != 0.0
     sample_every = int(params[L.P_SAMPLE_EVERY])
-    sample_time = sample_every * dt
     bound = params[L.P_STATE_BOUND]
     nodes = int(params[L.P_NODES])
     dim = L.PLANT_DIM_FULL if params[L.P_PLANT_KIND] == L.PLANT_FULL else L.PLANT_DIM_REDUCED
@@ -113,11 +119,8 @@ def _integrate(params, state, n_steps, trace, weight_trace, stages, signals, con
     record = signals[0]
     scratch = signals[1]
     start_sensor_noise(params)
-    samples_taken = 0
     u1 = 0.0
     u2 = 0.0
-    command1 = 0.0
-    command2 = 0.0
     half = 0.5 * dt
     sixth = dt / 6.0
     reference = reference_at(0.0, params)
@@ -127,13 +130,13 @@ def _integrate(params, state, n_steps, trace, weight_trace, stages, signals, con
         if sampled:
             x, y, theta, v, w = measure(state, params)
             if step % sample_every == 0:
-                u1, u2, command1, command2, event = sample_control(
-                    t, reference, x, y, theta, v, w, state[dim:], params, controller_rate, scratch, queue, samples_taken, u1, u2
+                u1, u2, event = controller_sample(
+                    t, reference, x, y, theta, v, w, params, state[dim:], controller_rate, scratch, queue, memory
                 )
                 if event != 0.0:
                     return STATUS_SINGULAR, step
-                samples_taken += 1
-            record_sampled(t, reference, tau_d, x, y, theta, v, w, state[dim:], params, k1[dim:], record, u1, u2, command1, command2)
+            record_sampled(t, reference, tau_d, x, y, theta, v, w, state[dim:], params, k1[dim:], record, u1, u2,
+                           memory[M_COMMAND1], memory[M_COMMAND2])
         else:
             closed_loop_rate_given(t, reference, tau_d, state, params, False, 0.0, 0.0, k1, record)
             if record[L.S_EVENT] != 0.0:
@@ -145,31 +148,34 @@ def _integrate(params, state, n_steps, trace, weight_trace, stages, signals, con
             weight_trace[step, i] = state[dim + i]
         if step == n_steps:
             break
-        if sampled:
+        if sampled:  # the controller's state after its sample, then the plant with the input held
             if step % sample_every == 0:
-                for i in range(dim, n):
-                    state[i] += sample_time * controller_rate[i - dim]
-            closed_loop_rate_given(t, reference, tau_d, state, params, True, u1, u2, k1, scratch)
-            reference_half = reference  # not read by held stages
-        else:
-            reference_half = reference_at(t + half, params)
+                controller_advance(params, state[dim:], controller_rate)
+            t_next = (step + 1) * dt
+            tau_d = plant_advance(t, t_next, tau_d, state, params, u1, u2, stages, scratch)
+            reference = reference_at(t_next, params)
+            status = state_status(state, bound)
+            if status != 0:
+                return status, step + 1
+            continue
+        reference_half = reference_at(t + half, params)
         tau_d_half = disturbance_at(t + half, params)
         t_next = (step + 1) * dt
         reference = reference_at(t_next, params)
         tau_d = disturbance_at(t_next, params)
         for i in range(n):
             stage[i] = state[i] + half * k1[i]
-        closed_loop_rate_given(t + half, reference_half, tau_d_half, stage, params, sampled, u1, u2, k2, scratch)
+        closed_loop_rate_given(t + half, reference_half, tau_d_half, stage, params, False, u1, u2, k2, scratch)
         event = scratch[L.S_EVENT]
         for i in range(n):
             stage[i] = state[i] + half * k2[i]
-        closed_loop_rate_given(t + half, reference_half, tau_d_half, stage, params, sampled, u1, u2, k3, scratch)
+        closed_loop_rate_given(t + half, reference_half, tau_d_half, stage, params, False, u1, u2, k3, scratch)
         event += scratch[L.S_EVENT]
         for i in range(n):
             stage[i] = state[i] + dt * k3[i]
-        closed_loop_rate_given(t_next, reference, tau_d, stage, params, sampled, u1, u2, k4, scratch)
+        closed_loop_rate_given(t_next, reference, tau_d, stage, params, False, u1, u2, k4, scratch)
         event += scratch[L.S_EVENT]
-        if event != 0.0 and not sampled:
+        if event != 0.0:
             return STATUS_SINGULAR, step
         for i in range(n):
             state[i] += sixth * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
