@@ -28,6 +28,8 @@ _EXPORTS = {
     "simulate_batch": "nftsm.simulation.batch",
     "simulate_metrics": "nftsm.simulation.batch",
     "compare": "nftsm.studies.compare",
+    "Controller": "nftsm.simulation.component",
+    "Plant": "nftsm.simulation.component",
 }
 _MODULES = {"plots": "nftsm.outputs.plots"}
 

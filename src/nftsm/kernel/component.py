@@ -217,11 +217,12 @@ def plant_advance(t, t_next, tau_d, state, params, u1, u2, stages, scratch):
 
 
 @compiled
-def plant_integrate(first_step, steps, state, params, u1, u2, stages, scratch):
-    """``steps`` RK4 steps of :func:`plant_advance` from grid time ``first_step * dt``, input held.
+def plant_integrate(t0, first_step, steps, state, params, u1, u2, stages, scratch):
+    """``steps`` RK4 steps of :func:`plant_advance` of ``params[P_DT]`` each, input held.
 
-    The times are ``k * dt`` as in the simulator's loop, so the result is bit-identical to it.
-    Stops early when the state leaves ``simulation.state_bound`` or is not finite.
+    With ``first_step >= 0`` the step times are ``k * dt`` from ``k = first_step``, as in the
+    simulator's loop, so the result is bit-identical to it; with ``first_step < 0`` they are
+    ``t0 + k * dt``. Stops early when the state leaves ``simulation.state_bound`` or is not finite.
 
     Returns
     -------
@@ -230,10 +231,15 @@ def plant_integrate(first_step, steps, state, params, u1, u2, stages, scratch):
     """
     dt = params[L.P_DT]
     bound = params[L.P_STATE_BOUND]
-    tau_d = disturbance_at(first_step * dt, params)
+    t = first_step * dt if first_step >= 0 else t0
+    tau_d = disturbance_at(t, params)
     for k in range(steps):
-        step = first_step + k
-        tau_d = plant_advance(step * dt, (step + 1) * dt, tau_d, state, params, u1, u2, stages, scratch)
+        if first_step >= 0:
+            t_next = (first_step + k + 1) * dt
+        else:
+            t_next = t0 + (k + 1) * dt
+        tau_d = plant_advance(t, t_next, tau_d, state, params, u1, u2, stages, scratch)
+        t = t_next
         for value in state:
             if not (math.isfinite(value) and abs(value) <= bound):
                 return k + 1
