@@ -213,8 +213,9 @@ class Controller:
             The law met its singularity (``tsm``/``ftsm``).
         """
         try:
-            x, y, theta = pose
-            v, w = speeds
+            # numpy scalars cost numba's dispatcher more to type than floats: unpack arrays as floats
+            x, y, theta = pose.tolist() if type(pose) is np.ndarray else pose
+            v, w = speeds.tolist() if type(speeds) is np.ndarray else speeds
             if self._noisy:
                 out1, out2, event = self._noisy_step(t, x, y, theta, v, w)
             else:
