@@ -278,15 +278,15 @@ def test_divergence_is_reported_with_time_and_state():
 
 
 def test_non_finite_torques_stop_the_run(monkeypatch):
-    import nftsm.kernel.closed_loop
+    import nftsm.kernel.component
 
-    real = nftsm.kernel.closed_loop.sample_control
+    real = nftsm.kernel.component.controller_sample  # the digital controller the MuJoCo loop calls
 
     def broken(t, *args):
-        tau1, tau2, c1, c2, event = real(t, *args)
-        return (float("nan"), tau2, c1, c2, event) if t >= 0.05 else (tau1, tau2, c1, c2, event)
+        tau1, tau2, event = real(t, *args)
+        return (float("nan"), tau2, event) if t >= 0.05 else (tau1, tau2, event)
 
-    monkeypatch.setattr(nftsm.kernel.closed_loop, "sample_control", broken)
+    monkeypatch.setattr(nftsm.kernel.component, "controller_sample", broken)
     with pytest.raises(SimulationDiverged, match="non-finite torques") as caught:
         mp.simulate_mujoco(load_scenario("paper-sine", {"simulation.duration": 0.2}))
     assert caught.value.time == pytest.approx(0.05)

@@ -134,3 +134,35 @@ class Result:
         provenance_path = folder / "provenance.json"
         provenance = json.loads(provenance_path.read_text()) if provenance_path.exists() else {}
         return cls(signals=cols, weights=weights, scenario=scenario, provenance=provenance)
+
+
+def result_from_trace(scenario: Scenario, trace: np.ndarray, weight_trace: np.ndarray, provenance: dict[str, Any],
+                      copy: bool = True) -> Result:
+    """The :class:`Result` of a kernel trace: every path that simulates builds its Result here.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The scenario simulated.
+    trace : numpy.ndarray
+        Shape ``(n, N_SIGNALS)``: one row per output time, the columns of :data:`nftsm.kernel.layout.SIGNALS`.
+    weight_trace : numpy.ndarray
+        Shape ``(n, 2 * nodes)``: the RBF weights ``W1, W2`` at those times.
+    provenance : dict
+        The run's provenance.
+    copy : bool
+        Copy the columns (default); ``False`` keeps views of ``trace`` (a batch reusing its buffers
+        copies later or consumes the Result at once).
+
+    Returns
+    -------
+    Result
+        Signals named as :data:`~nftsm.kernel.layout.SIGNALS`, ``theta_r`` unwrapped; weights of
+        shape ``(n, 2, nodes)``.
+    """
+    from nftsm.kernel.layout import SIGNALS
+
+    signals = {name: (trace[:, i].copy() if copy else trace[:, i]) for i, name in enumerate(SIGNALS)}
+    signals["theta_r"] = np.unwrap(signals["theta_r"])
+    weights = weight_trace.reshape(trace.shape[0], 2, scenario.estimator.nodes)
+    return Result(signals=signals, weights=weights, scenario=scenario, provenance=provenance)

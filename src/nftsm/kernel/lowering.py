@@ -20,6 +20,14 @@ from nftsm.kernel.closed_loop import reference_at
 from nftsm.scenario.schema import Scenario
 
 
+def state_names(scenario: Scenario) -> list[str]:
+    """Names of the state vector's components (plant, RBF weights, controller states)."""
+    plant = ["x", "y", "theta", "x_dot", "y_dot", "theta_dot"] if scenario.robot.plant == "full" else ["x", "y", "theta", "v", "w"]
+    n = scenario.estimator.nodes
+    weights = [f"W1_{j + 1}" for j in range(n)] + [f"W2_{j + 1}" for j in range(n)]
+    return plant + weights + ["int_e1", "int_e2", "aux1", "aux2"]
+
+
 def rbf_centres(scenario: Scenario) -> np.ndarray:
     """RBF centres, shape ``(2, nodes, inputs)``: ``default_rng(seed).uniform(low, high, size)``.
 

@@ -20,7 +20,7 @@ from nftsm.kernel import layout as L
 from nftsm.kernel.lowering import build_parameters, initial_state
 from nftsm.kernel.rk4 import STATUS_OK, rk4_robots
 from nftsm.metrics import summary_metrics
-from nftsm.result import Result
+from nftsm.result import Result, result_from_trace
 from nftsm.scenario.schema import Scenario
 from nftsm.simulation.single import raise_for_status, simulate
 
@@ -106,10 +106,8 @@ def _run_chunk(chunk, p_len, n_len, n_steps, nodes, buffers, consume):
             except SimulationDiverged as error:
                 consume(index, error)
             continue
-        signals = {name: traces[row, :, i] for i, name in enumerate(L.SIGNALS)}
-        signals["theta_r"] = np.unwrap(signals["theta_r"])
-        consume(index, Result(signals=signals, weights=weights[row].reshape(n_steps + 1, 2, nodes), scenario=scenario,
-                              provenance={"seed": scenario.estimator.seed, "batch": True}))
+        consume(index, result_from_trace(scenario, traces[row], weights[row], {"seed": scenario.estimator.seed, "batch": True},
+                                         copy=False))
 
 
 def simulate_metrics(scenarios: Sequence[Scenario], threads: int | None = None) -> list[dict[str, float]]:

@@ -37,7 +37,7 @@ from nftsm.kernel.component import (
     plant_integrate,
     work_layout,
 )
-from nftsm.kernel.lowering import build_parameters, initial_state
+from nftsm.kernel.lowering import build_parameters, initial_state, state_names
 from nftsm.scenario.schema import Scenario, load_scenario
 
 
@@ -251,8 +251,6 @@ class Controller:
         return ScenarioError(f"Controller.step: t must be a number (s); got t={t!r}")
 
     def _singular(self, t):
-        from nftsm.simulation.single import state_names
-
         names = state_names(self.scenario)[self._dim:]
         raise SingularControl(
             f"{self.scenario.controller.kind} singularity (see nftsm.errors.SingularControl)", float(t), self.state, names

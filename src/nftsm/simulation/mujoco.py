@@ -636,11 +636,11 @@ def simulate_mujoco(scenario, overrides=None, **options):
     """
     from nftsm.errors import SimulationDiverged, SingularControl
     from nftsm.kernel import layout as L
-    from nftsm.kernel.closed_loop import disturbance_at, measure, record_sampled, reference_at, sample_control, start_sensor_noise
-    from nftsm.kernel.lowering import build_parameters, initial_state
-    from nftsm.result import Result, package_versions
+    from nftsm.kernel.closed_loop import disturbance_at, measure, record_sampled, reference_at, start_sensor_noise
+    from nftsm.kernel.component import M_COMMAND1, M_COMMAND2, MEMORY, controller_advance, controller_sample
+    from nftsm.kernel.lowering import build_parameters, initial_state, state_names
+    from nftsm.result import package_versions, result_from_trace
     from nftsm.scenario.schema import Scenario, load_scenario
-    from nftsm.simulation.single import state_names
 
     options.setdefault("timestep", None)
     opts = MujocoOptions.from_kwargs(**options)
@@ -691,8 +691,8 @@ def simulate_mujoco(scenario, overrides=None, **options):
     controller_rate = np.zeros(controller_state.shape[0])
     dummy_rate = np.zeros(controller_state.shape[0])
     queue = np.zeros((sim.delay_samples + 1, 2))
+    memory = np.zeros(MEMORY)
     start_sensor_noise(params)
-    tau1 = tau2 = 0.0
     state = np.empty(len(PLANT_STATE_NAMES) + controller_state.shape[0])
     xfrc = data.xfrc_applied[robot.chassis]
     cos_limit = math.cos(physics.tilt_limit)
@@ -713,20 +713,21 @@ def simulate_mujoco(scenario, overrides=None, **options):
                 f"the robot tipped over: chassis tilt beyond tilt_limit={physics.tilt_limit:g} rad", t, state, names
             )
         reference = reference_at(t, params)
-        tau1, tau2, command1, command2, event = sample_control(
-            t, reference, x, y, theta, v, w, controller_state, params, controller_rate, scratch, queue, k, tau1, tau2
+        # the kernel's digital controller (nftsm.kernel.component), on MuJoCo's pose and speeds
+        tau1, tau2, event = controller_sample(
+            t, reference, x, y, theta, v, w, params, controller_state, controller_rate, scratch, queue, memory
         )
         if event != 0.0:
             raise SingularControl(f"{scenario.controller.kind} singularity (see nftsm.errors.SingularControl)", t, state, names)
         record_sampled(t, reference, disturbance_at(t, params), x, y, theta, v, w, controller_state, params, dummy_rate, signals,
-                       tau1, tau2, command1, command2)
+                       tau1, tau2, memory[M_COMMAND1], memory[M_COMMAND2])
         trace[k, :] = signals[:L.N_SIGNALS]
         weight_trace[k, :] = controller_state[:2 * nodes]
         if k == n_samples:
             break
         if not (math.isfinite(tau1) and math.isfinite(tau2)):
             raise SimulationDiverged(f"the control law returned non-finite torques tau1={tau1!r}, tau2={tau2!r}", t, state, names)
-        controller_state += sample_time * controller_rate
+        controller_advance(params, controller_state, controller_rate)
         data.ctrl[0] = tau1
         data.ctrl[1] = tau2
         for j in range(substeps):
@@ -741,8 +742,6 @@ def simulate_mujoco(scenario, overrides=None, **options):
             raise SimulationDiverged(f"MuJoCo became unstable ({problem}); it would have reset the state", t + sample_time, state, names)
     wall = time.perf_counter() - started
 
-    out = {name: trace[:, i].copy() for i, name in enumerate(L.SIGNALS)}
-    out["theta_r"] = np.unwrap(out["theta_r"])
     provenance: dict[str, Any] = {
         "versions": package_versions("mujoco"),
         "seed": scenario.estimator.seed,
@@ -757,4 +756,4 @@ def simulate_mujoco(scenario, overrides=None, **options):
             "xml_sha256": hashlib.sha256(xml.encode()).hexdigest(),
         },
     }
-    return Result(signals=out, weights=weight_trace.reshape(n_samples + 1, 2, nodes), scenario=scenario, provenance=provenance)
+    return result_from_trace(scenario, trace, weight_trace, provenance)

@@ -13,13 +13,14 @@ component is NaN/Inf or exceeds ``simulation.state_bound``.
 
 from __future__ import annotations
 
+import importlib
 import time
 
 import numpy as np
 
 from nftsm.errors import SimulationDiverged, SingularControl
 from nftsm.kernel import layout as L
-from nftsm.kernel.lowering import build_parameters, initial_state
+from nftsm.kernel.lowering import build_parameters, initial_state, state_names
 from nftsm.kernel.rk4 import (
     STATUS_NOT_FINITE,
     STATUS_OK,
@@ -29,16 +30,14 @@ from nftsm.kernel.rk4 import (
     rk4_trajectory,
     state_status,
 )
-from nftsm.result import Result, package_versions
+from nftsm.result import Result, package_versions, result_from_trace
 from nftsm.scenario.schema import Scenario, load_scenario
 
+__all__ = ["raise_for_status", "simulate", "state_names"]
 
-def state_names(scenario: Scenario) -> list[str]:
-    """Names of the state vector's components."""
-    plant = ["x", "y", "theta", "x_dot", "y_dot", "theta_dot"] if scenario.robot.plant == "full" else ["x", "y", "theta", "v", "w"]
-    n = scenario.estimator.nodes
-    weights = [f"W1_{j + 1}" for j in range(n)] + [f"W2_{j + 1}" for j in range(n)]
-    return plant + weights + ["int_e1", "int_e2", "aux1", "aux2"]
+PLANT_SIMULATORS = {"mujoco": "nftsm.simulation.mujoco:simulate_mujoco"}
+"""Plants simulated outside the RK4 kernel: ``robot.plant`` -> ``"module:function"`` of a
+``function(scenario) -> Result``, imported on first use (so this module imports none of them)."""
 
 
 def raise_for_status(status: int, time_s: float, state: np.ndarray, scenario: Scenario) -> None:
@@ -80,10 +79,9 @@ def simulate(scenario: Scenario | str, overrides: dict | list[str] | None = None
     """
     if not isinstance(scenario, Scenario) or overrides:
         scenario = load_scenario(scenario, overrides)
-    if scenario.robot.plant == "mujoco":
-        from nftsm.simulation.mujoco import simulate_mujoco
-
-        return simulate_mujoco(scenario)
+    if scenario.robot.plant in PLANT_SIMULATORS:
+        module, function = PLANT_SIMULATORS[scenario.robot.plant].split(":")
+        return getattr(importlib.import_module(module), function)(scenario)
     sim = scenario.simulation
     params = build_parameters(scenario)
     state0 = initial_state(scenario, params)
@@ -98,10 +96,8 @@ def simulate(scenario: Scenario | str, overrides: dict | list[str] | None = None
     else:
         _solve_ivp(scenario, params, state0, trace, weight_trace)
     wall = time.perf_counter() - started
-    signals = {name: trace[:, i].copy() for i, name in enumerate(L.SIGNALS)}
-    signals["theta_r"] = np.unwrap(signals["theta_r"])
     provenance = {"versions": package_versions(), "seed": scenario.estimator.seed, "wall_time_s": wall}
-    return Result(signals=signals, weights=weight_trace.reshape(n_steps + 1, 2, nodes), scenario=scenario, provenance=provenance)
+    return result_from_trace(scenario, trace, weight_trace, provenance)
 
 
 def _solve_ivp(scenario, params, state0, trace, weight_trace):
