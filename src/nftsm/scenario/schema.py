@@ -21,6 +21,7 @@ from typing import Any, Literal
 import tomli_w
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
+from nftsm.dynamics.presets import ROBOT_PRESETS
 from nftsm.errors import ScenarioError
 
 
@@ -42,7 +43,11 @@ def _integer_in(name: str, value: int, low: int, high: int | None = None) -> int
 
 
 class RobotSettings(_Settings):
-    """The differential-drive robot (SI units; symbols of the paper)."""
+    """The differential-drive robot (SI units; symbols of the paper).
+
+    ``preset`` names a robot of :mod:`nftsm.dynamics.presets`; it fills ``R, r, m, I`` that the
+    scenario does not give, and a field given explicitly wins over the preset.
+    """
 
     R: float = Field(2.0, description="Half the distance between the drive wheels (m); paper: 2.")
     r: float = Field(1.0, description="Drive-wheel radius (m); paper: 1.")
@@ -57,6 +62,20 @@ class RobotSettings(_Settings):
         "corrected",
         description="Full plant only: 'corrected' lambda = +m v theta'; 'paper' the printed sign, under which the robot slides.",
     )
+    preset: Literal[tuple(ROBOT_PRESETS)] = Field(
+        "paper",
+        description="Robot whose R, r, m, I fill the fields not given: 'paper' (R=2, r=1, m=1, I=1) or "
+        "'turtlebot3_burger' (R=0.08, r=0.033, m=1, I=4.227e-3; sources in nftsm.dynamics.presets). An explicit field wins.",
+    )
+
+    @model_validator(mode="before")
+    @classmethod
+    def _fill_from_preset(cls, data):
+        if isinstance(data, dict):
+            preset = ROBOT_PRESETS.get(data.get("preset", "paper")) if isinstance(data.get("preset", "paper"), str) else None
+            if preset is not None:
+                data = {**preset.fields(), **data}  # an explicit field wins
+        return data
 
     @field_validator("R", "r", "m", "I")
     @classmethod
