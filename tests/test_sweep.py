@@ -149,7 +149,7 @@ BAD_AXES = [
     (_sweep(grid={"initial_error.pose": [[0.1, 0.2]]}), r"the field is a vector of 3; each value must be a list of 3 numbers; got \[0.1, 0.2\]"),
     (_sweep(monte_carlo={"n": 2, "params": {"initial_error.pose": [{"dist": "uniform", "low": 0, "high": 1}]}}), r"the field has 3 components; got 1 component specs"),
     (_sweep(monte_carlo={"n": 2, "params": {"robot.m": [{"dist": "uniform", "low": 0.5, "high": 1}, 1.0]}}), r"per-component specs need a vector field"),
-    (_sweep(monte_carlo={"n": 2, "params": {"robot.weight": {"dist": "uniform", "low": 0.5, "high": 1}}}), r'\[monte_carlo\] "robot.weight": not a scenario field; fields of robot: I, R, constraint_force, m, plant, r'),
+    (_sweep(monte_carlo={"n": 2, "params": {"robot.weight": {"dist": "uniform", "low": 0.5, "high": 1}}}), r'\[monte_carlo\] "robot.weight": not a scenario field; fields of robot: I, R, constraint_force, m, plant, preset, r'),
     (_sweep(monte_carlo={"n": 50, "params": {"robot.m": {"dist": "normal", "mean": 0.05, "std": 1.0}}}), r"some runs are not valid scenarios .*robot.m: must be a finite number > 0"),
 ]
 
