@@ -148,7 +148,8 @@ def test_shell_parser():
 def test_decision_citations_resolve_to_anchors():
     decisions = (ROOT / "docs" / "paper-decisions.md").read_text()
     anchors = re.findall(r'^### <a id="d(\d+)"></a>D(\d+)\. ', decisions, re.M)
-    assert [int(a) for a, b in anchors] == list(range(1, 19)) and all(a == b for a, b in anchors)
+    numbers = [int(a) for a, b in anchors]
+    assert numbers == list(range(1, len(numbers) + 1)) and len(numbers) >= 18 and all(a == b for a, b in anchors)
     sources = [*PAGES, *(ROOT / "src").rglob("*.py"), *(ROOT / "tests").glob("*.py")]
     cited = set()
     for path in sources:
@@ -156,4 +157,4 @@ def test_decision_citations_resolve_to_anchors():
         assert "PAPER_" "NOTES" not in text, path
         cited |= {int(n) for n in re.findall(r"paper-decisions\.md#d(\d+)", text)}
         cited |= {int(n) for n in re.findall(r"paper-decisions\.md#d\d+ and #d(\d+)", text)}
-    assert cited and cited <= set(range(1, 19))
+    assert cited and cited <= set(numbers)

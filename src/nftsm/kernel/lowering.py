@@ -20,6 +20,14 @@ from nftsm.kernel.closed_loop import reference_at
 from nftsm.scenario.schema import Scenario
 
 
+def state_names(scenario: Scenario) -> list[str]:
+    """Names of the state vector's components (plant, RBF weights, observer, the law's own states)."""
+    plant = ["x", "y", "theta", "x_dot", "y_dot", "theta_dot"] if scenario.robot.plant == "full" else ["x", "y", "theta", "v", "w"]
+    n = scenario.estimator.nodes
+    weights = [f"W1_{j + 1}" for j in range(n)] + [f"W2_{j + 1}" for j in range(n)]
+    return plant + weights + ["observer_z1", "observer_z2", *scenario.controller.law.state_names]
+
+
 def rbf_centres(scenario: Scenario) -> np.ndarray:
     """RBF centres, shape ``(2, nodes, inputs)``: ``default_rng(seed).uniform(low, high, size)``.
 
