@@ -30,6 +30,9 @@ _EXPORTS = {
     "compare": "nftsm.studies.compare",
     "Controller": "nftsm.simulation.component",
     "Plant": "nftsm.simulation.component",
+    "register_law": "nftsm.control.registry",
+    "Law": "nftsm.control.registry",
+    "LawSettings": "nftsm.control.settings",
 }
 _MODULES = {"plots": "nftsm.outputs.plots"}
 

@@ -15,8 +15,21 @@ import click
 from nftsm.cli.boundary import UserError, run_user_code
 
 
+def _load_laws(context, parameter, references):
+    """Register the laws named by ``--law module:function`` before the command runs."""
+    if references:
+        from nftsm.control.registry import load_law_reference
+
+        for reference in references:
+            run_user_code(load_law_reference, reference)
+    return references
+
+
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(package_name="nftsm")
+@click.option("--law", "laws", multiple=True, metavar="MODULE:FUNCTION", callback=_load_laws, expose_value=False, is_eager=True,
+              help="Register a speed-loop law from outside the package (importable module); repeatable. "
+                   "Laws of installed packages (entry-point group nftsm.laws) are found without it.")
 def main() -> None:
     """Finite-time tracking control of a differential-drive robot (back-stepping + NFTSM + RBF)."""
 
@@ -73,7 +86,8 @@ def run(scenario: str, overrides: tuple[str, ...], out: Path) -> None:
 
 @main.command()
 @click.argument("scenario")
-@click.option("--controllers", default="nftsm,nftsm_robust,pi_smc,smc,super_twisting,pid", show_default=True, help="Laws to compare, comma-separated.")
+@click.option("--controllers", default=None, help="Laws to compare, comma-separated: registered names or module:function "
+              "(default: the registry's comparison set, see nftsm laws).")
 @click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE", help="Override a scenario field by dotted key; repeatable.")
 @click.option("--sample-rate", type=float, default=1000.0, show_default=True, help="Rate (Hz) at which chattering is measured under sampled control.")
 @click.option("--out", "out", type=click.Path(file_okay=False, path_type=Path), required=True, help="Output folder.")
@@ -85,7 +99,10 @@ def compare(scenario: str, controllers: str, overrides: tuple[str, ...], sample_
 
     if not sample_rate > 0:
         raise UserError(f"--sample-rate must be > 0 Hz; got {sample_rate}")
-    laws = [c.strip() for c in controllers.split(",") if c.strip()]
+    from nftsm.control.registry import default_comparison, resolve_law
+
+    named = default_comparison() if controllers is None else [c.strip() for c in controllers.split(",") if c.strip()]
+    laws = [run_user_code(resolve_law, law).name for law in named]
     base = run_user_code(load_for_compare, scenario, overrides)
     for law in laws:  # every name checked before anything runs
         run_user_code(base.with_overrides, {"controller.kind": law})
@@ -213,6 +230,17 @@ def settle_time(p: int, q: int, g: int, h: int, alpha: float, beta: float, e0: f
     click.echo(f"quadrature   {times.quadrature:.12g} s")
     click.echo(f"closed form  {times.closed_form:.12g} s")
     click.echo(f"paper eq 18  {times.paper_eq18:.12g} s{flag}")
+
+
+@main.command()
+def laws() -> None:
+    """List the registered speed-loop laws (built in, from installed packages and from --law)."""
+    from nftsm.control.registry import get_law, law_names
+
+    for name in law_names():
+        law = get_law(name)
+        flags = ("" if law.compiled else " [python]") + (" [compared by default]" if law.compared_by_default else "")
+        click.echo(f"{name:16s} {law.description}{flags}")
 
 
 @main.command()

@@ -30,12 +30,15 @@ it is integrated with the plant.
 
 from __future__ import annotations
 
+import ctypes
 import importlib
+import math
 import pkgutil
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
+import numpy as np
 from numba import cfunc, float64, types
 from pydantic import BaseModel
 
@@ -79,8 +82,8 @@ class Law:
         Its ``controller.kind``.
     speed_loop : callable
         The speed-loop function of the contract above: a numba ``njit`` function (compiled
-        into the kernel) or plain Python (``compiled = False``; usable by
-        :class:`~nftsm.Controller` only).
+        into the kernel) or plain Python (``compiled = False``: called back from the kernel
+        through ``ctypes``, about 10 µs a call, and not usable by Dask workers).
     settings : type of pydantic.BaseModel
         Its settings model, the table ``[controller.<name>]``; every field has a default.
     lower : callable
@@ -102,7 +105,9 @@ class Law:
         What the law's nonzero event means, for the error message; ``{settings}`` in it stands
         for the law's settings (e.g. ``{settings.limit:g}``).
     compiled : bool
-        Whether ``speed_loop`` is numba-compiled (it then runs in every simulation path).
+        Whether ``speed_loop`` is numba-compiled.
+    compared_by_default : bool
+        Whether :func:`nftsm.compare` runs it when no laws are named.
     """
 
     name: str
@@ -116,27 +121,69 @@ class Law:
     observer_gain: Callable[[Any], float] | None = None
     singularity: str = "the law met a singularity"
     compiled: bool = True
+    compared_by_default: bool = False
     _pointer: list = field(default_factory=list, repr=False, compare=False)
 
     def function_pointer(self):
-        """The law compiled as a C callback of :data:`SPEED_LOOP_SIGNATURE` (cached on disk).
+        """The law as a C callback of :data:`SPEED_LOOP_SIGNATURE`, for the kernel.
 
         The kernel receives it as a first-class function argument, whose numba type depends
-        on the signature only, so the kernel's own disk cache serves every law.
+        on the signature only, so the kernel's own disk cache serves every law. A compiled law
+        is compiled as a ``cfunc`` (cached on disk); a plain-Python law is reached through a
+        ``ctypes`` callback (:func:`python_law_pointer`): it runs everywhere, about 10 µs a call.
         """
-        if not self.compiled:
-            raise ScenarioError(
-                f"controller.kind={self.name!r} is a plain-Python law: it runs in nftsm.Controller only, "
-                "not in simulate, batches or sweeps (register a numba-compiled function to run it there)"
-            )
         if not self._pointer:
-            python_function = getattr(self.speed_loop, "py_func", self.speed_loop)
-            self._pointer.append(cfunc(SPEED_LOOP_SIGNATURE, cache=True, error_model="numpy")(python_function))
+            if self.compiled:
+                python_function = getattr(self.speed_loop, "py_func", self.speed_loop)
+                try:
+                    pointer = cfunc(SPEED_LOOP_SIGNATURE, cache=True, error_model="numpy")(python_function)
+                except RuntimeError:  # no file to cache beside (a law typed into a REPL or a notebook)
+                    pointer = cfunc(SPEED_LOOP_SIGNATURE, error_model="numpy")(python_function)
+                self._pointer.append(pointer)
+            else:
+                self._pointer.append(python_law_pointer(self.speed_loop))
         return self._pointer[0]
 
     def default_settings(self) -> BaseModel:
         """The settings with every field at its default."""
         return self.settings()
+
+
+_PYTHON_CALLBACK = ctypes.CFUNCTYPE(
+    ctypes.c_double, ctypes.c_double, ctypes.c_double, ctypes.c_double,
+    ctypes.c_void_p, ctypes.c_int64, ctypes.c_void_p, ctypes.c_int64, ctypes.c_void_p, ctypes.c_void_p,
+)
+
+
+def python_law_pointer(function: Callable):
+    """A C callback of :data:`SPEED_LOOP_SIGNATURE` that calls the plain-Python ``function``.
+
+    The compiled shim passes the arrays' addresses and lengths to a ``ctypes`` callback, which
+    wraps them as numpy views (no copies: what ``function`` writes into ``state_rate`` and
+    ``out`` reaches the kernel) and calls ``function``. An exception inside ``function`` cannot
+    cross the C boundary: it is printed by ``ctypes`` and the law's output is NaN, which the
+    kernel's divergence check then stops with the time and the state.
+    """
+
+    def view(address, length):
+        if length == 0:
+            return np.zeros(0)
+        return np.ctypeslib.as_array(ctypes.cast(address, ctypes.POINTER(ctypes.c_double)), (length,))
+
+    def callback(t, e1, e2, state, n_state, settings, n_settings, state_rate, out):
+        outputs = view(out, 4)
+        outputs[:] = math.nan  # stays NaN if function raises
+        return float(function(t, e1, e2, view(state, n_state), view(settings, n_settings), view(state_rate, n_state), outputs))
+
+    c_callback = _PYTHON_CALLBACK(callback)
+
+    def shim(t, e1, e2, state, settings, state_rate, out):
+        return c_callback(t, e1, e2, state.ctypes.data, state.shape[0], settings.ctypes.data, settings.shape[0],
+                          state_rate.ctypes.data, out.ctypes.data)
+
+    pointer = cfunc(SPEED_LOOP_SIGNATURE)(shim)
+    pointer.python_callback = c_callback  # keep the callback alive as long as the pointer
+    return pointer
 
 
 _LAWS: dict[str, Law] = {}
@@ -175,6 +222,7 @@ def register_law(
     ideal_velocity: bool = False,
     observer_gain: Callable[[Any], float] | None = None,
     singularity: str = "the law met a singularity",
+    compared_by_default: bool = False,
     replace: bool = False,
 ) -> Law:
     """Add a speed-loop law to the registry, selectable as ``controller.kind = name``.
@@ -184,9 +232,11 @@ def register_law(
     name : str
         Lower-case identifier; the scenario's ``controller.kind`` and table ``[controller.<name>]``.
     law : callable
-        The speed-loop function of the module's contract. A numba ``njit`` function runs in
-        :func:`~nftsm.simulate`, batches, ``compare``, sweeps and :class:`~nftsm.Controller`;
-        a plain Python function in :class:`~nftsm.Controller` only (it is not compiled).
+        The speed-loop function of the module's contract. A numba ``njit`` function runs
+        compiled in :func:`~nftsm.simulate`, batches, ``compare``, sweeps and
+        :class:`~nftsm.Controller`; a plain Python function runs there too but is not compiled
+        (a ``ctypes`` callback, about 10 µs a call: fine for a :class:`~nftsm.Controller` at
+        1 kHz, slow for long studies).
     settings : type of pydantic.BaseModel, optional
         The law's settings model (subclass :class:`LawSettings`); every field needs a default.
     lower : callable, optional
@@ -197,7 +247,7 @@ def register_law(
         ``initial_state(settings, e1, e2) -> list of float``; default zeros.
     description : str, optional
         One line for the docs.
-    ideal_velocity, observer_gain, singularity
+    ideal_velocity, observer_gain, singularity, compared_by_default
         See :class:`Law`.
     replace : bool, optional
         Allow replacing a registered law of the same name.
@@ -234,7 +284,7 @@ def register_law(
     entry = Law(
         name=name, speed_loop=law, settings=settings, lower=lower or lower_numeric_fields, state_names=names,
         initial_state=initial, description=description, ideal_velocity=ideal_velocity, observer_gain=observer_gain,
-        singularity=singularity, compiled=hasattr(law, "py_func"),
+        singularity=singularity, compiled=hasattr(law, "py_func"), compared_by_default=compared_by_default,
     )
     entry.lower(defaults)  # fails now, not in the middle of a study
     _LAWS[name] = entry
@@ -260,6 +310,22 @@ def law_names() -> tuple[str, ...]:
     """Names of every registered law, built-in first, in registration order."""
     _load_built_ins()
     return tuple(_LAWS)
+
+
+def default_comparison() -> tuple[str, ...]:
+    """The laws :func:`nftsm.compare` runs when none are named (``compared_by_default``)."""
+    return tuple(name for name in law_names() if get_law(name).compared_by_default)
+
+
+def resolve_law(law: str | Law) -> Law:
+    """A :class:`Law` from a registered name, a ``module:function`` reference or a Law."""
+    if isinstance(law, Law):
+        if _LAWS.get(law.name) is not law:
+            raise ScenarioError(f"law {law.name!r} is not the registered law of that name: register it with register_law")
+        return law
+    if isinstance(law, str) and ":" in law:
+        return load_law_reference(law)
+    return get_law(law)
 
 
 def load_law_reference(reference: str) -> Law:

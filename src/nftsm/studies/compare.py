@@ -20,7 +20,6 @@ from nftsm.scenario.schema import Scenario, ScenarioError, load_scenario
 from nftsm.simulation.single import simulate
 from nftsm.studies.paper import metrics_table_csv, metrics_table_markdown
 
-DEFAULT_CONTROLLERS = ("nftsm", "nftsm_robust", "pi_smc", "smc", "super_twisting", "pid")
 COLUMNS = (
     "controller", "estimator", "status", "iae_x_e", "iae_y_e", "iae_theta_e", "ise_x_e", "ise_y_e", "ise_theta_e",
     "itae_x_e", "itae_y_e", "itae_theta_e", "iae_e1", "iae_e2", "settle_x_e", "settle_y_e", "settle_theta_e",
@@ -36,7 +35,7 @@ def estimator_label(scenario: Scenario) -> str:
     """
     estimator = scenario.estimator
     parts = [f"rbf({', '.join(estimator.inputs)})"] if estimator.kind == "rbf" else []
-    if scenario.controller.kind == "nftsm_robust":
+    if scenario.controller.law.observer_gain is not None:
         parts.append("observer")
     return " + ".join(parts) or "none"
 
@@ -50,15 +49,18 @@ class Comparison:
     note: str
 
 
-def compare(scenario: Scenario, controllers=DEFAULT_CONTROLLERS, sample_rate: float = 1000.0) -> Comparison:
+def compare(scenario: Scenario | str, controllers=None, sample_rate: float = 1000.0) -> Comparison:
     """Run each law on ``scenario`` and tabulate its metrics.
 
     Parameters
     ----------
-    scenario : Scenario
-        The common scenario; ``controller.kind`` is replaced by each law in turn.
-    controllers : sequence of str
-        Law names (``controller.kind`` values).
+    scenario : Scenario or str
+        The common scenario (or a shipped name / TOML path); ``controller.kind`` is replaced by
+        each law in turn.
+    controllers : sequence of str or Law, optional
+        Registered law names, ``module:function`` references (imported and registered) or
+        :class:`~nftsm.control.registry.Law` objects; default: the registry's
+        :func:`~nftsm.control.registry.default_comparison`.
     sample_rate : float
         Rate (Hz) of the sampled run that measures chattering, when the scenario is continuous.
 
@@ -66,8 +68,17 @@ def compare(scenario: Scenario, controllers=DEFAULT_CONTROLLERS, sample_rate: fl
     -------
     Comparison
     """
+    from nftsm.control.registry import default_comparison, resolve_law
+
+    if not isinstance(scenario, Scenario):
+        scenario = load_scenario(scenario)
+    if controllers is None:
+        controllers = default_comparison()
+    if isinstance(controllers, str):
+        controllers = [controllers]
     if not controllers:
         raise ScenarioError("controllers must name at least one law")
+    controllers = [resolve_law(law).name for law in controllers]
     sampled = scenario.simulation.control == "sampled"
     sample_time = scenario.simulation.sample_time if sampled else 1.0 / sample_rate
     rows, results = [], {}

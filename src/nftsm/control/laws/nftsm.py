@@ -63,9 +63,11 @@ def _lower(settings: NftsmSettings) -> list[float]:
 register_law(
     "nftsm", nftsm_speed_loop, NftsmSettings, lower=_lower,
     description="The paper's NFTSM law, eq (19)/(25): e' = f(e) of eq (17) by model inversion.",
+    compared_by_default=True,
 )
 register_law(
     "nftsm_robust", nftsm_speed_loop, NftsmRobustSettings, lower=_lower,
     observer_gain=lambda settings: settings.observer_gain,
     description="NFTSM plus a nonlinear disturbance observer (Chen et al. 2000) added to the estimate.",
+    compared_by_default=True,
 )

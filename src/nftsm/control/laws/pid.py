@@ -46,4 +46,5 @@ register_law(
     "pid", pid_speed_loop, PidSettings, state_names=("int_e1", "int_e2", "filtered_e1", "filtered_e2"),
     initial_state=lambda settings, e1, e2: [0.0, 0.0, e1, e2],  # the filter starts at e(0): no derivative kick
     description="Computed torque with PID on the speed error, derivative through a first-order filter.",
+    compared_by_default=True,
 )

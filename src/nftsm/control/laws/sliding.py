@@ -55,8 +55,10 @@ def smc_speed_loop(t, e1, e2, state, settings, state_rate, out):
 register_law(
     "pi_smc", pi_smc_speed_loop, SwitchingSettings, lower=lower_switching, state_names=("int_e1", "int_e2"),
     description="P-I sliding mode s = e + c int e (the paper's Figs 8-9 comparison; a standard form, not defined in the paper).",
+    compared_by_default=True,
 )
 register_law(
     "smc", smc_speed_loop, SwitchingSettings, lower=lower_switching,
     description="First-order sliding mode on s = e with sign, sat or tanh switching.",
+    compared_by_default=True,
 )

@@ -33,4 +33,5 @@ def super_twisting_speed_loop(t, e1, e2, state, settings, state_rate, out):
 register_law(
     "super_twisting", super_twisting_speed_loop, SuperTwistingSettings, state_names=("z1", "z2"),
     description="Super-twisting second-order sliding mode on s = e (continuous torque).",
+    compared_by_default=True,
 )
