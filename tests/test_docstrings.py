@@ -8,7 +8,7 @@ import pytest
 
 import nftsm
 
-OPTIONAL = {"nftsm.simulation.mujoco", "nftsm.outputs.mcap", "nftsm.dask_backend"}
+OPTIONAL = {"nftsm.simulation.mujoco", "nftsm.outputs.mcap"}
 MODULES = sorted(
     m.name for m in pkgutil.walk_packages(nftsm.__path__, "nftsm.") if m.name not in OPTIONAL
 )

@@ -483,11 +483,11 @@ def test_two_dask_workers_give_the_same_table_even_when_a_worker_is_killed(clust
 def test_tasks_in_a_dask_worker_use_the_workers_threads_not_every_core(cluster):
     from distributed import Client
 
-    from nftsm.studies.sweep.chunks import dask_worker_threads as _dask_worker_threads
+    from nftsm.studies.sweep.chunks import dask_worker_threads
 
-    assert _dask_worker_threads() is None  # not in a worker: numba's default
+    assert dask_worker_threads() is None  # not in a worker: numba's default
     with Client(cluster.scheduler_address) as client:
-        assert client.submit(_dask_worker_threads, pure=False).result() == 1
+        assert client.submit(dask_worker_threads, pure=False).result() == 1
 
 
 @needs_dask

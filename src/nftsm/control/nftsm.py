@@ -3,9 +3,9 @@
 Symbols are the paper's: ``e`` speed error (13), ``alpha, beta > 0``, positive odd integers
 ``p, q, g, h`` with ``1 < p/q < 2``.
 
-The controller never evaluates the surface ``s`` of eq (16) to switch on it: it imposes the
-on-surface dynamics (17), ``e' = f(e)``, by inverting the model (docs/paper-decisions.md#d9). The
-surface is still computed for reporting.
+The controller never evaluates the surface ``s`` of eq (16): it imposes the on-surface
+dynamics (17), ``e' = f(e)``, by inverting the model (docs/paper-decisions.md#d9), so ``s = 0``
+holds by construction and is recorded as 0.
 """
 
 from __future__ import annotations
@@ -41,20 +41,3 @@ def nftsm_reaching_law(e: float, alpha: float, beta: float, p: float, q: float, 
     """
     inner = beta * e + (beta / alpha) * sig_power(e, g / h)
     return -sig_power(inner, q / p)
-
-
-@compiled
-def nftsm_surface(e: float, e_rate: float, alpha: float, beta: float, p: float, q: float, g: float, h: float) -> float:
-    r"""Non-singular fast terminal sliding variable, eq (16).
-
-    .. math::
-
-        s = e + \frac{1}{\alpha}\operatorname{sig}(e)^{g/h}
-              + \frac{1}{\beta}\operatorname{sig}(\dot e)^{p/q}
-
-    Returns
-    -------
-    float
-        ``s``; zero on the surface, which the law of eq (19) keeps at all times.
-    """
-    return e + sig_power(e, g / h) / alpha + sig_power(e_rate, p / q) / beta

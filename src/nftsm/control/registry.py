@@ -83,7 +83,7 @@ class Law:
     speed_loop : callable
         The speed-loop function of the contract above: a numba ``njit`` function (compiled
         into the kernel) or plain Python (``compiled = False``: called back from the kernel
-        through ``ctypes``, about 10 µs a call, and not usable by Dask workers).
+        through ``ctypes``, much slower than compiled code (docs/performance.md), and not usable by Dask workers).
     settings : type of pydantic.BaseModel
         Its settings model, the table ``[controller.<name>]``; every field has a default.
     lower : callable
@@ -130,7 +130,7 @@ class Law:
         The kernel receives it as a first-class function argument, whose numba type depends
         on the signature only, so the kernel's own disk cache serves every law. A compiled law
         is compiled as a ``cfunc`` (cached on disk); a plain-Python law is reached through a
-        ``ctypes`` callback (:func:`python_law_pointer`): it runs everywhere, about 10 µs a call.
+        ``ctypes`` callback (:func:`python_law_pointer`): it runs everywhere, slower (docs/performance.md).
         """
         if not self._pointer:
             if self.compiled:
@@ -235,7 +235,7 @@ def register_law(
         The speed-loop function of the module's contract. A numba ``njit`` function runs
         compiled in :func:`~nftsm.simulate`, batches, ``compare``, sweeps and
         :class:`~nftsm.Controller`; a plain Python function runs there too but is not compiled
-        (a ``ctypes`` callback, about 10 µs a call: fine for a :class:`~nftsm.Controller` at
+        (a ``ctypes`` callback, measured in docs/performance.md: fine for a :class:`~nftsm.Controller` at
         1 kHz, slow for long studies).
     settings : type of pydantic.BaseModel, optional
         The law's settings model (subclass :class:`LawSettings`); every field needs a default.

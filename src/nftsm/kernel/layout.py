@@ -208,7 +208,6 @@ PARAMETER_NAMES = (
 )
 P_FIXED = len(PARAMETER_NAMES)
 MAX_ESTIMATOR_INPUTS = 8
-MAX_DELAY_SAMPLES = 1000
 
 # --- codes ---------------------------------------------------------------------------------
 PLANT_REDUCED = 0

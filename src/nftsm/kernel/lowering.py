@@ -14,7 +14,7 @@ from nftsm.control.kinematic import backstepping_velocity
 from nftsm.control.rbf import KERNEL_CODES
 from nftsm.dynamics.disturbances import noise_block
 from nftsm.dynamics.references import KIND_CODES as REFERENCE_CODES
-from nftsm.dynamics.references import SPLINE, spline_block
+from nftsm.dynamics.references import SPLINE, SPLINE_KINDS, spline_block
 from nftsm.kernel import layout as L
 from nftsm.kernel.closed_loop import reference_at
 from nftsm.scenario.schema import Scenario
@@ -55,7 +55,7 @@ def build_parameters(scenario: Scenario) -> np.ndarray:
     law_settings = np.asarray(law.lower(ctrl.settings), dtype=float)
     centres = rbf_centres(scenario).ravel()
     noise = noise_block(dist.noise_seed, dist.noise_components, dist.noise_bandwidth)
-    spline = spline_block(*ref.timed_points()) if ref.kind in ("waypoints", "csv") else np.zeros(0)
+    spline = spline_block(*ref.timed_points()) if ref.kind in SPLINE_KINDS else np.zeros(0)
     centres_offset = L.P_FIXED
     noise_offset = centres_offset + centres.size
     spline_offset = noise_offset + noise.size
@@ -81,7 +81,7 @@ def build_parameters(scenario: Scenario) -> np.ndarray:
         L.P_MODEL_WHEEL_RADIUS: robot.r * mismatch.r,
         L.P_MODEL_MASS: robot.m * mismatch.m,
         L.P_MODEL_INERTIA: robot.I * mismatch.I,
-        L.P_REF_KIND: SPLINE if ref.kind in ("waypoints", "csv") else REFERENCE_CODES[ref.kind],
+        L.P_REF_KIND: SPLINE if ref.kind in SPLINE_KINDS else REFERENCE_CODES[ref.kind],
         L.P_REF_SPEED: ref.speed,
         L.P_REF_ANGULAR_SPEED: ref.angular_speed,
         L.P_REF_AMPLITUDE: ref.amplitude,

@@ -37,12 +37,12 @@ STATUS_SINGULAR = 3
 @compiled
 def state_status(state, bound):
     """``STATUS_OK``, ``STATUS_NOT_FINITE`` or ``STATUS_OUT_OF_BOUND`` for one state vector."""
-    status = 0
+    status = STATUS_OK
     for value in state:
         if not math.isfinite(value):
-            return 1
+            return STATUS_NOT_FINITE
         if abs(value) > bound:
-            status = 2
+            status = STATUS_OUT_OF_BOUND
     return status
 
 

@@ -28,8 +28,7 @@ from numba.core.errors import TypingError
 
 from nftsm.errors import ScenarioError, SimulationDiverged, SingularControl
 from nftsm.kernel import layout as L
-from nftsm.kernel.closed_loop import measure as _measure
-from nftsm.kernel.closed_loop import start_sensor_noise
+from nftsm.kernel.closed_loop import measure, start_sensor_noise
 from nftsm.kernel.component import (
     MEMORY,
     OUTPUT_CODES,
@@ -389,7 +388,7 @@ class Plant:
         tuple of numpy.ndarray
             ``pose = (x, y, theta)`` and ``speeds = (v, w)``.
         """
-        x, y, theta, v, w = _measure(self._check_state(state), self._params)
+        x, y, theta, v, w = measure(self._check_state(state), self._params)
         return np.array((x, y, theta)), np.array((v, w))
 
 
