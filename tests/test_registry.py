@@ -171,3 +171,19 @@ def test_law_tables_are_validated_by_their_own_model():
     assert scenario.controller.kind == "nftsm" and scenario.controller.tables()["pi_smc"].c == 7.0
     switched = scenario.with_overrides({"controller.kind": "pi_smc"})
     assert switched.controller.settings.c == 7.0 and switched.controller.settings.k == 2.0
+
+
+def test_installed_packages_bring_laws_through_the_entry_point_group(monkeypatch):
+    from importlib.metadata import EntryPoint
+
+    from nftsm.control import registry
+
+    monkeypatch.syspath_prepend(str(ROOT / "examples"))
+    entries = [EntryPoint(name="entry_power_rate", value="custom_law:power_rate", group="nftsm.laws")]
+    monkeypatch.setattr("importlib.metadata.entry_points", lambda group: entries if group == "nftsm.laws" else [])
+    added = registry.load_entry_point_laws()
+    assert "entry_power_rate" in added
+    law = get_law("entry_power_rate")
+    assert law.compiled and law.settings.__name__ == "PowerRateSettings"
+    result = nftsm.simulate("paper-sine", {**PLAIN, "controller.kind": "entry_power_rate", "simulation.duration": 0.2})
+    assert np.isfinite(result["tau1"]).all()

@@ -199,10 +199,26 @@ def _load_built_ins() -> None:
     importlib.import_module("nftsm.control.laws.nftsm")  # the paper's law first
     for module in pkgutil.iter_modules(laws.__path__, "nftsm.control.laws."):
         importlib.import_module(module.name)
+    load_entry_point_laws()
+
+
+def load_entry_point_laws() -> list[str]:
+    """Import the laws that installed packages declare in the entry-point group ``nftsm.laws``.
+
+    An entry point names a module (``mypackage.laws``), which registers its laws on import, or
+    a function (``mypackage.laws:my_law``), registered under the entry point's name with the
+    function's ``settings`` attribute as its settings model. Returns the names it registered.
+    """
     from importlib.metadata import entry_points
 
+    added = []
     for entry in entry_points(group=ENTRY_POINT_GROUP):
-        entry.load()  # the module registers its laws on import
+        before = set(_LAWS)
+        loaded = entry.load()
+        if callable(loaded) and entry.name not in _LAWS:
+            register_law(entry.name, loaded, getattr(loaded, "settings", None))
+        added += [name for name in _LAWS if name not in before]
+    return added
 
 
 def _check_name(name: str) -> None:
