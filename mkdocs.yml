@@ -3,8 +3,50 @@ site_description: Finite-time tracking control of a differential-drive robot (ba
 docs_dir: docs
 site_dir: site
 strict: true
+exclude_docs: |
+  /_ext/
+validation:
+  anchors: warn
+theme:
+  name: material
+  font: false           # system fonts: nothing is fetched from Google Fonts, at build or view time
+  features:
+    - navigation.sections
+    - navigation.top
+    - search.suggest
+    - search.highlight
+    - content.code.copy
+plugins:
+  - search
+  - mkdocstrings:
+      default_handler: python
+      handlers:
+        python:
+          paths: [src]
+          options:
+            extensions:
+              - docs/_ext/rest_to_markdown.py:RestToMarkdown
+            docstring_style: numpy
+            show_source: false
+            show_root_heading: true
+            show_root_full_path: true
+            heading_level: 2
+            members_order: source
+            filters: ["!^_"]
+            merge_init_into_class: true
+            show_signature_annotations: false
+            separate_signature: true
+            show_symbol_type_heading: true
+            show_symbol_type_toc: true
+            summary: true
+markdown_extensions:
+  - toc:
+      permalink: true
+  - admonition
+  - pymdownx.superfences
 nav:
   - Quick start: index.md
+  - Architecture: architecture.md
   - Theory (equations and code): theory.md
   - Reading the paper (errata): paper-decisions.md
   - Does the paper's claim hold?: claims.md
@@ -14,3 +56,14 @@ nav:
   - Gallery: gallery.md
   - CLI reference: cli.md
   - Scenario file reference: scenario-reference.md
+  - API reference:
+      - api/index.md
+      - Top level: api/top-level.md
+      - Scenario: api/scenario.md
+      - Dynamics: api/dynamics.md
+      - Control: api/control.md
+      - Kernel: api/kernel.md
+      - Simulation: api/simulation.md
+      - Studies: api/studies.md
+      - Outputs: api/outputs.md
+      - Command line: api/cli.md
