@@ -6,6 +6,7 @@ which mkdocstrings would show verbatim. This turns them into Markdown before ren
   ``:exc:``, ``:obj:``) becomes a cross-reference when the target is rendered in the API
   reference (a ``:::`` directive of ``docs/api/*.md``, public, with a docstring), else inline
   code, so a strict build never meets a dangling link;
+- a reST simple table (``===  ===`` borders) becomes a text block, its columns kept aligned;
 - ``:math:`x``` becomes inline code, ``.. math::`` a ``latex`` code block (nothing is fetched to
   typeset it), ``.. code-block:: lang`` a fenced block, and a paragraph ending in ``::`` a
   colon followed by a code block.
@@ -27,6 +28,7 @@ DIRECTIVE = re.compile(r"^::: *([\w.]+)[ \t]*\n((?:[ \t]+.*\n?)*)", re.M)
 ROLE = re.compile(r":(func|class|mod|meth|data|attr|exc|obj|math):`([^`]+)`")
 BLOCK = re.compile(r"^([ \t]*)\.\. (math|code-block)::[ \t]*(.*)\n")
 LITERAL = re.compile(r"(\S)[ \t]*::[ \t]*$")
+TABLE_BORDER = re.compile(r"^[ \t]*=+(?:[ \t]+=+)+[ \t]*$")
 
 
 def documented_modules() -> tuple[set[str], set[str]]:
@@ -118,6 +120,15 @@ class RestToMarkdown(griffe.Extension):
         i = 0
         while i < len(lines):
             line = lines[i]
+            if TABLE_BORDER.match(line):
+                indent = re.match(r"[ \t]*", line).group(0)
+                table, borders = [], 0
+                while i < len(lines) and borders < 3 and (lines[i].strip() or borders == 0):
+                    borders += bool(TABLE_BORDER.match(lines[i]))
+                    table.append(lines[i])
+                    i += 1
+                out += ["", f"{indent}```text", *table, f"{indent}```", ""]
+                continue
             block = BLOCK.match(line + "\n")
             literal = LITERAL.search(line) if not block else None
             if block or literal:
