@@ -296,9 +296,9 @@ class TrackingEnv(gymnasium.Env):
         if overrides is not None and not isinstance(overrides, Mapping):
             raise ValueError(f"overrides must be a dict of dotted scenario keys; got overrides={overrides!r}")
         base = _sampled(scenario, overrides)
+        _plant_scenario(base, action)  # check the combination now
         if action == "torque" and not math.isfinite(base.actuator.torque_limit):
             base = base.with_overrides({"actuator.torque_limit": torque_limit})
-        _plant_scenario(base, action)  # check the combination now
         self.base_scenario = base
         self.sample_time = base.simulation.sample_time
         self.n_steps = int(round(base.simulation.duration / self.sample_time))

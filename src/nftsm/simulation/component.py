@@ -370,7 +370,8 @@ class Plant:
         if abs(first * self.dt - t) > 1e-9 * max(self.dt, abs(t)):
             first = -1  # off the grid: times t + k dt
         taken = plant_integrate(self._law, float(t), first, steps, array, self._params, u1, u2, self._stages, self._scratch)
-        if taken < steps or not np.all(np.isfinite(array)):
+        # plant_integrate stops after the step that left the bound, so a bad last step returns taken == steps
+        if taken < steps or not np.all(np.isfinite(array)) or np.max(np.abs(array)) > self.scenario.simulation.state_bound:
             reason = "state is not finite (NaN or Inf)" if not np.all(np.isfinite(array)) else (
                 f"a state component exceeds simulation.state_bound={self.scenario.simulation.state_bound:g}")
             raise SimulationDiverged(reason, float(t) + taken * self.dt, array, list(self.state_names))
