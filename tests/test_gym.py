@@ -310,4 +310,5 @@ def test_plant_reports_a_state_that_leaves_the_bound_on_the_last_step():
     state = plant.reset()  # v(0) = sqrt(2) + 0.1 m/s; 1000 N m per wheel: dv/dt = 2000 m/s^2
     with pytest.raises(nftsm.SimulationDiverged, match=r"exceeds simulation.state_bound=3"):
         plant.advance(state, (1000.0, 1000.0), 0.0, 1e-3)
-    np.testing.assert_array_equal(plant.advance(state, (1.0, 1.0), 0.0, 1e-3)[:3], plant.advance(state, (1.0, 1.0), 0.0, 1e-3)[:3])
+    after = plant.advance(state, (1.0, 1.0), 0.0, 1e-3)  # dv/dt = 2 m/s^2 stays inside
+    assert after[3] == pytest.approx(state[3] + 2e-3, abs=1e-9) and np.max(np.abs(after)) < 3.0

@@ -84,7 +84,9 @@ Reward
                + effort_weight * (a1^2 + a2^2)) * sample_time
 
 with the errors of the true (noise-free) state after the step and ``a`` the action applied
-(after clipping). Defaults: ``pose_weight = 1``, ``speed_weight = 0.1``, ``effort_weight = 0.01``.
+(after clipping). Under ``action="velocity"`` the speeds are the commanded ones, so
+``e = a - V_c`` there (the command against eq (7) at the new pose), and the effort is ``|a|^2``
+in speed units. Defaults: ``pose_weight = 1``, ``speed_weight = 0.1``, ``effort_weight = 0.01``.
 
 Episode end
 -----------
