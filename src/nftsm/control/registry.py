@@ -144,6 +144,10 @@ class Law:
                 self._pointer.append(python_law_pointer(self.speed_loop))
         return self._pointer[0]
 
+    def singularity_message(self, settings: BaseModel) -> str:
+        """What the law's nonzero event means, with its settings filled in (``"<name> singularity: ..."``)."""
+        return f"{self.name} singularity: {self.singularity.format(settings=settings)}"
+
     def default_settings(self) -> BaseModel:
         """The settings with every field at its default."""
         return self.settings()

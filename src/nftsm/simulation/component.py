@@ -182,7 +182,7 @@ class Controller:
 
     @property
     def state(self) -> np.ndarray:
-        """A copy of the controller's own state: RBF weights ``W1, W2``, two integrals, two auxiliary states."""
+        """A copy of the controller's own state: RBF weights ``W1, W2``, the observer's ``z1, z2``, the law's own states."""
         return self._state_view.copy()
 
     def step(self, t: float, pose, speeds) -> np.ndarray:
@@ -252,9 +252,8 @@ class Controller:
 
     def _singular(self, t):
         names = state_names(self.scenario)[self._dim:]
-        raise SingularControl(
-            f"{self.scenario.controller.kind} singularity (see nftsm.errors.SingularControl)", float(t), self.state, names
-        )
+        controller = self.scenario.controller
+        raise SingularControl(controller.law.singularity_message(controller.settings), float(t), self.state, names)
 
 
 class Plant:

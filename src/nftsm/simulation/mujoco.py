@@ -719,7 +719,7 @@ def simulate_mujoco(scenario, overrides=None, **options):
             law, t, reference, x, y, theta, v, w, params, controller_state, controller_rate, scratch, queue, memory
         )
         if event != 0.0:
-            raise SingularControl(f"{scenario.controller.kind} singularity (see nftsm.errors.SingularControl)", t, state, names)
+            raise SingularControl(scenario.controller.law.singularity_message(scenario.controller.settings), t, state, names)
         record_sampled(law, t, reference, disturbance_at(t, params), x, y, theta, v, w, controller_state, params, dummy_rate, signals,
                        tau1, tau2, memory[M_COMMAND1], memory[M_COMMAND2])
         trace[k, :] = signals[:L.N_SIGNALS]

@@ -45,9 +45,8 @@ def raise_for_status(status: int, time_s: float, state: np.ndarray, scenario: Sc
     if status == STATUS_OK:
         return
     if status == STATUS_SINGULAR:
-        law = scenario.controller.law
-        message = law.singularity.format(settings=scenario.controller.settings)
-        raise SingularControl(f"{law.name} singularity: {message}", time_s, state, state_names(scenario))
+        message = scenario.controller.law.singularity_message(scenario.controller.settings)
+        raise SingularControl(message, time_s, state, state_names(scenario))
     reason = "state is not finite (NaN or Inf)" if status == STATUS_NOT_FINITE else (
         f"a state component exceeds simulation.state_bound={scenario.simulation.state_bound:g}"
     )
