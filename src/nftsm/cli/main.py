@@ -108,7 +108,7 @@ def compare(scenario: str, controllers: str, overrides: tuple[str, ...], sample_
         run_user_code(base.with_overrides, {"controller.kind": law})
     comparison = run_user_code(run_compare, base, laws, sample_rate)
     write_comparison(comparison, out)
-    short = ("controller", "status", "iae_x_e", "iae_y_e", "residual_e1", "residual_e2", "max_abs_tau", "chattering_tau1", "chattering_tau2")
+    short = ("controller", "estimator", "status", "iae_x_e", "iae_y_e", "residual_e1", "residual_e2", "max_abs_tau", "chattering_tau1", "chattering_tau2")
     click.echo(metrics_table_markdown(comparison.rows, short))
     click.echo(comparison.note)
     click.echo(f"wrote {out}")

@@ -113,7 +113,7 @@ def reproduce_paper(out: str | Path, formats: tuple[str, ...] = ("png",)) -> Pap
                 ("fig8_tau1_pi_smc", plots.figure8_tau1_pi_smc(smc)),
                 ("fig9_tau2_pi_smc", plots.figure9_tau2_pi_smc(smc)),
                 ("chattering_sampled_1khz", plots.chattering_comparison(
-                    {"NFTSM + RBF (sampled 1 kHz)": results["nftsm-sampled"], "P-I SMC (sampled 1 kHz)": smc})),
+                    {"NFTSM + RBF (sampled 1 kHz)": results["nftsm-sampled"], "P-I SMC + RBF (sampled 1 kHz)": smc})),
             ):
                 files += plots.save_figure(figure, folder / name, formats)
             if disturbance == "none":
