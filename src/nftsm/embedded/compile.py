@@ -1,0 +1,202 @@
+"""The scenario's :class:`~nftsm.Controller` as C-ABI functions in an LLVM module, from the kernel's own compiled functions.
+
+Three numba ``cfunc`` entries are compiled around :func:`nftsm.kernel.component.controller_step`
+(no equation is copied): ``step`` wraps the caller's memory as arrays (``numba.carray``) and
+calls it with the scenario's speed-loop law given as its numba dispatcher (so the law is linked
+in and inlined, not called through a pointer) and the scenario's parameter vector as a global
+constant array (numba freezes a global array into the module, and LLVM folds the branches
+the scenario does not take); ``init`` copies the state of :meth:`Controller.reset` into the
+caller's memory; ``singular`` reads the law's event flag of the last step.
+
+The caller's memory (``nftsm_controller``) is ``struct_doubles`` doubles: the controller's
+work array (:func:`nftsm.kernel.component.work_layout`: memory, state, rate, signals), padded
+to an even length, then the delay queue (``DELAY_SAMPLES + 1`` rows of 2). Nothing else is
+kept anywhere: no global mutable state, no heap.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from nftsm.errors import ScenarioError
+from nftsm.kernel import layout as L
+from nftsm.kernel.component import OUTPUT_CODES, work_layout
+from nftsm.kernel.lowering import build_parameters, initial_state
+from nftsm.scenario.schema import Scenario
+
+STEP = "nftsm_controller_step"
+INIT = "nftsm_controller_init"
+SINGULAR = "nftsm_controller_singular"
+SIZE = "nftsm_controller_size"
+ENTRIES = (STEP, INIT, SINGULAR)
+
+
+@dataclass(frozen=True)
+class CompiledController:
+    """The compiled entries of one scenario's controller and the layout of its memory.
+
+    Attributes
+    ----------
+    ir : str
+        LLVM IR of one module holding the three entries (named ``nftsm_controller_*``) and
+        everything they call, the rest internal.
+    struct_doubles : int
+        Doubles of the caller's ``nftsm_controller`` memory.
+    work_length, queue_rows : int
+        Length of the work array and rows of the delay queue inside it.
+    scenario_name : str
+        The scenario's name.
+    output : str
+        ``"torque"`` or ``"velocity"``.
+    """
+
+    ir: str
+    struct_doubles: int
+    work_length: int
+    queue_rows: int
+    scenario_name: str
+    output: str
+
+    @property
+    def struct_bytes(self) -> int:
+        """Bytes of the caller's ``nftsm_controller`` memory."""
+        return 8 * self.struct_doubles
+
+
+def check_exportable(scenario: Scenario) -> None:
+    """Refuse what the C controller cannot do the same as :class:`~nftsm.Controller`.
+
+    Raises
+    ------
+    ScenarioError
+        Sensor noise (``sensor.*`` standard deviations > 0): the Python controller draws it from
+        numba's Mersenne-Twister generator, whose state lives in the Python runtime; the
+        embedded controller reads a real sensor, which has its own noise. A law that is
+        plain Python (not numba-compiled) cannot be compiled into C.
+    """
+    if scenario.sensor.enabled:
+        raise ScenarioError(
+            "export-controller: the scenario has sensor noise (sensor.pose_std / sensor.speed_std > 0); the C controller "
+            "reads a real sensor and draws no noise of its own. Export the scenario without it "
+            "(e.g. --set sensor.pose_std=[0,0,0] --set sensor.speed_std=[0,0])"
+        )
+    law = scenario.controller.law
+    if not law.compiled:
+        raise ScenarioError(
+            f"export-controller: the law {law.name!r} is plain Python (a ctypes callback), which cannot be compiled into C; "
+            "register it as a numba @njit function"
+        )
+
+
+def compile_controller(scenario: Scenario, output: str = "torque") -> CompiledController:
+    """Compile the C-ABI entries of a scenario's controller (numba, host LLVM IR).
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The scenario; its sampled controller is what is exported (``simulation.sample_time``).
+    output : str
+        ``"torque"`` or ``"velocity"`` (see :class:`~nftsm.Controller`).
+
+    Returns
+    -------
+    CompiledController
+
+    Raises
+    ------
+    ScenarioError
+        A scenario :func:`check_exportable` refuses, or a bad ``output``.
+    """
+    from numba import carray, cfunc, float64, intc, types
+
+    from nftsm.kernel.component import controller_step
+
+    if output not in OUTPUT_CODES:
+        raise ScenarioError(f"export-controller: output must be one of {', '.join(OUTPUT_CODES)}; got {output!r}")
+    check_exportable(scenario)
+    params = build_parameters(scenario)
+    dim = L.plant_dim(int(params[L.P_PLANT_KIND]))
+    controller_initial = initial_state(scenario, params)[dim:]
+    state, _, signals, work_length = work_layout(controller_initial.shape[0])
+    work_padded = work_length + work_length % 2
+    queue_rows = scenario.simulation.delay_samples + 1
+    total = work_padded + 2 * queue_rows
+    initial = np.zeros(total)
+    initial[state] = controller_initial  # Controller.reset: work zero but the state, queue empty
+    event_index = signals.start + L.S_EVENT
+    law = scenario.controller.law.speed_loop
+    code = OUTPUT_CODES[output]
+    rows = total // 2
+    queue_start = work_padded // 2
+    # numba freezes these global arrays into the module as constants
+    frozen = {"PARAMS": params.copy(), "INITIAL": initial}
+    PARAMS = frozen["PARAMS"]
+    INITIAL = frozen["INITIAL"]
+
+    double_p = types.CPointer(float64)
+
+    def step(memory, t, pose, speeds, command):
+        work = carray(memory, (total,))[:work_length]
+        queue = carray(memory, (rows, 2))[queue_start:]
+        p = carray(pose, (3,))
+        s = carray(speeds, (2,))
+        out = carray(command, (2,))
+        out1, out2, _ = controller_step(law, t, p[0], p[1], p[2], s[0], s[1], PARAMS, work, queue, code)
+        out[0] = out1
+        out[1] = out2
+
+    def init(memory):
+        whole = carray(memory, (total,))
+        for i in range(total):
+            whole[i] = INITIAL[i]
+
+    def singular(memory):
+        return intc(carray(memory, (total,))[event_index] != 0.0)
+
+    options = {"nopython": True, "error_model": "numpy", "no_cpython_wrapper": True}
+    entries = (
+        cfunc(types.void(double_p, float64, double_p, double_p, double_p), **options)(step),
+        cfunc(types.void(double_p), **options)(init),
+        cfunc(intc(double_p), **options)(singular),
+    )
+    ir = _link([(entry, name) for entry, name in zip(entries, ENTRIES, strict=True)])
+    return CompiledController(ir, total, work_length, queue_rows, scenario.name, output)
+
+
+_VOID_WRAPPERS = {
+    # numba's C wrapper of a void cfunc returns a (null) pointer: a real void entry calls it
+    STEP: ("ptr %c, double %t, ptr %pose, ptr %speeds, ptr %command", "ptr %c, double %t, ptr %pose, ptr %speeds, ptr %command"),
+    INIT: ("ptr %c", "ptr %c"),
+}
+
+
+def _link(entries) -> str:
+    """One module of the entries' libraries, the entries renamed, everything else internal."""
+    import llvmlite.binding as llvm
+
+    module = None
+    wrappers = []
+    exported = set()
+    for entry, name in entries:
+        part = llvm.parse_assembly(entry._library.get_llvm_str())
+        if name in _VOID_WRAPPERS:
+            parameters, arguments = _VOID_WRAPPERS[name]
+            part.get_function(entry.native_name).name = f"{name}_numba"
+            wrappers.append(f"define void @{name}({parameters}) {{\n  %r = call ptr @{name}_numba({arguments})\n  ret void\n}}\n")
+            exported.add(f"{name}_numba")
+        else:
+            part.get_function(entry.native_name).name = name
+            exported.add(name)
+        if module is None:
+            module = part
+        else:
+            module.link_in(part)
+    for function in module.functions:  # the wrappers made below are the only external definitions
+        if not function.is_declaration:
+            function.linkage = "external" if function.name in exported else "internal"
+    for variable in module.global_variables:
+        if not variable.is_declaration:
+            variable.linkage = "internal"
+    return str(module) + "\n" + "\n".join(wrappers)  # retarget makes the numba wrappers internal
