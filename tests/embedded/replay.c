@@ -4,13 +4,32 @@
  *   INPUT:  n records of 6 doubles (t, x, y, theta, v, w), native byte order
  *   OUTPUT: n records of 2 doubles (the commands), plus 1 int (singular flags seen)
  * With REPEAT > 0 it then times REPEAT more passes over the records and prints
- * "ns_per_step <value>" (host only: uses clock_gettime). */
+ * "ns_per_step <value>" (host only: uses clock_gettime).  It always prints "stack_bytes <n>":
+ * the stack one step used, measured by painting the stack below the caller and counting the
+ * bytes the step overwrote (libm's frames included). */
 #include <stdio.h>
 #include <stdlib.h>
 #include <time.h>
 #include "nftsm_controller.h"
 
 static nftsm_controller_storage storage;
+
+#define PAINTED 65536
+/* Painting and scanning run at the same depth as the measured call, so their arrays cover the
+ * stack the call will use. Reading the painted bytes back is deliberate. */
+static __attribute__((noinline)) void paint(void) {
+    volatile unsigned char area[PAINTED];
+    for (size_t i = 0; i < PAINTED; i++) area[i] = 0xA5;
+}
+static __attribute__((noinline)) size_t untouched(void) {
+    volatile unsigned char area[PAINTED];
+    size_t i = 0;
+    while (i < PAINTED && area[i] == 0xA5) i++;
+    return i;
+}
+static __attribute__((noinline)) void one_step(nftsm_controller *c, const double *r, double *command) {
+    nftsm_controller_step(c, r[0], r + 1, r + 4, command);
+}
 
 int main(int argc, char **argv) {
     if (argc < 3) { fprintf(stderr, "usage: replay INPUT OUTPUT [REPEAT]\n"); return 2; }
@@ -32,6 +51,15 @@ int main(int argc, char **argv) {
         const double *r = records + 6 * k;
         nftsm_controller_step(c, r[0], r + 1, r + 4, commands + 2 * k);
         singular += nftsm_controller_singular(c) != 0;
+    }
+    {   /* stack of one step (after the first, so every branch of the loop has run once) */
+        double command[2];
+        paint();
+        size_t before = untouched();
+        paint();
+        one_step(c, records + 6 * (n > 1 ? 1 : 0), command);
+        size_t after = untouched();
+        printf("stack_bytes %zu\n", before - after);
     }
     FILE *out = fopen(argv[2], "wb");
     if (!out) { perror(argv[2]); return 2; }

@@ -232,6 +232,27 @@ def settle_time(p: int, q: int, g: int, h: int, alpha: float, beta: float, e0: f
     click.echo(f"paper eq 18  {times.paper_eq18:.12g} s{flag}")
 
 
+@main.command("export-controller")
+@click.argument("scenario")
+@click.option("--target", required=True, type=click.Choice(["host", "aarch64", "cortex-m4", "cortex-m7", "cortex-m4-soft", "cortex-m7-soft"]),
+              help="host: x86-64 Linux; aarch64: 64-bit ARM Linux; cortex-m4/-m7: hard-float ABI (-soft: no FPU).")
+@click.option("--precision", default="double", show_default=True, type=click.Choice(["double", "single"]),
+              help="Floating-point precision (single is refused, see docs/embedded.md).")
+@click.option("--output", "output", default="torque", show_default=True, type=click.Choice(["torque", "velocity"]),
+              help="What step writes: wheel torques, or the kinematic law's (v_c, w_c).")
+@click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE", help="Override a scenario field by dotted key; repeatable.")
+@click.option("--out", "out", type=click.Path(file_okay=False, path_type=Path), required=True, help="Output folder.")
+def export_controller(scenario: str, target: str, precision: str, output: str, overrides: tuple[str, ...], out: Path) -> None:
+    """Write SCENARIO's controller as a C header, an object file for TARGET and a README (docs/embedded.md)."""
+    from nftsm.embedded.export import export_controller as export
+    from nftsm.scenario.schema import load_scenario
+
+    resolved = run_user_code(load_scenario, scenario, list(overrides))
+    done = run_user_code(export, resolved, target, out, precision=precision, output=output)
+    click.echo(f"{resolved.name}: {done.object.name} ({done.object_bytes} bytes, {done.target.triple}), {done.header.name}, "
+               f"{done.readme.name} in {out}; controller memory {done.struct_bytes} bytes")
+
+
 @main.command()
 def laws() -> None:
     """List the registered speed-loop laws (built in, from installed packages and from --law)."""

@@ -152,7 +152,8 @@ def undefined_symbols(path: Path) -> list[str]:
 
 
 def export_controller(
-    scenario: Scenario, target: str, out: Path, precision: str = "double", output: str = "torque"
+    scenario: Scenario, target: str, out: Path, precision: str = "double", output: str = "torque",
+    compiled: CompiledController | None = None,
 ) -> Export:
     """Write the scenario's controller for ``target`` into ``out``.
 
@@ -169,6 +170,9 @@ def export_controller(
         constants make a float32 compile mixed precision).
     output : str
         ``"torque"`` or ``"velocity"``.
+    compiled : CompiledController, optional
+        This scenario's :func:`~nftsm.embedded.compile.compile_controller` (for ``output``),
+        to write several targets from one compilation.
 
     Returns
     -------
@@ -188,7 +192,7 @@ def export_controller(
             "float64, so compiling the same functions on float32 arrays still computes in double "
             "(docs/embedded.md, 'Single precision'); export double"
         )
-    compiled = compile_controller(scenario, output)
+    compiled = compiled or compile_controller(scenario, output)
     ir = retarget(compiled.ir, chosen, compiled.struct_bytes)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)

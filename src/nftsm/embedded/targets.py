@@ -62,9 +62,9 @@ _CORTEX = {
                   "Cortex-M7 with the double-precision FPU (fpv5-d16)"),
 }
 for _name, (_cpu, _features, _flags, _text) in _CORTEX.items():
-    TARGETS[_name] = Target(_name, "thumbv7em-none-eabihf", _cpu, _features, 32, "arm-none-eabi-gcc",
+    TARGETS[_name] = Target(_name, "thumbv7em-unknown-none-eabihf", _cpu, _features, 32, "arm-none-eabi-gcc",
                             (*_flags, "-mthumb", "-mfloat-abi=hard"), _text + ", hard-float ABI")
-    TARGETS[_name + "-soft"] = Target(_name + "-soft", "thumbv7em-none-eabi", _cpu, "+soft-float,-fpregs,+thumb2", 32,
+    TARGETS[_name + "-soft"] = Target(_name + "-soft", "thumbv7em-unknown-none-eabi", _cpu, "+soft-float,-fpregs,+thumb2", 32,
                                       "arm-none-eabi-gcc", (_flags[0], "-mthumb", "-mfloat-abi=soft"),
                                       _text.split(" (")[0] + ", soft-float ABI (FPU not used)")
 

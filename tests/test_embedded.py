@@ -1,0 +1,205 @@
+"""export-controller: the scenario's Controller as a C object, for the host, AArch64 and Cortex-M.
+
+The host and AArch64 harnesses (tests/embedded/replay.c) replay the measured pose and speeds of
+a 20 s sampled paper-sine run of Controller + Plant and must return Controller.step's commands
+bit for bit. AArch64 runs under qemu-aarch64; Cortex-M objects are linked with newlib into an
+image. A test whose toolchain is absent is skipped, naming the Debian package (.ci/run installs them).
+"""
+
+import re
+import shutil
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from nftsm import Controller, Plant, ScenarioError
+from nftsm.cli.main import main
+from nftsm.embedded.compile import compile_controller
+from nftsm.embedded.export import export_controller
+from nftsm.embedded.targets import PUBLIC, TARGETS
+from nftsm.scenario.schema import load_scenario
+
+HERE = Path(__file__).resolve().parent
+ROOT = HERE.parent
+SAMPLED = {"simulation.control": "sampled"}
+LIBM = {"atan2", "cos", "exp", "fmod", "pow", "sin", "sincos", "sqrt", "memcpy", "memset"}
+AEABI = re.compile(r"__aeabi_(d(add|sub|mul|div|cmp(eq|ge|gt|lt|le|un))|d2lz|l2d|memcpy8|memclr8|memcpy|memclr)$")
+"""The symbols an object may need: libm and libc's memcpy/memset, and on Cortex-M the
+run-time ABI's double helpers and memory functions (docs/embedded.md)."""
+
+
+def _tool(name, package):
+    if shutil.which(name) is None:
+        pytest.skip(f"{name} not found: install Debian's {package} (.ci/run does)")
+
+
+@pytest.fixture(scope="module")
+def sine():
+    return load_scenario("paper-sine", SAMPLED)
+
+
+@pytest.fixture(scope="module")
+def compiled(sine):
+    return compile_controller(sine)
+
+
+def _python_run(scenario, output="torque"):
+    """Measured (t, pose, speeds) records of a 20 s Controller + Plant loop and the commands."""
+    controller = Controller.from_scenario(scenario, output=output)
+    torque = Controller.from_scenario(scenario)  # the loop is closed by the torques
+    plant = Plant.from_scenario(scenario)
+    state = plant.reset()
+    sample_time = scenario.simulation.sample_time
+    n = round(scenario.simulation.duration / sample_time)
+    records = np.zeros((n, 6))
+    commands = np.zeros((n, 2))
+    for k in range(n):
+        t = k * sample_time
+        pose, speeds = plant.measure(state)
+        records[k] = (t, *pose, *speeds)
+        commands[k] = controller.step(t, pose, speeds)
+        u = commands[k] if output == "torque" else torque.step(t, pose, speeds)
+        state = plant.advance(state, u, t, sample_time)
+    return records, commands
+
+
+@pytest.fixture(scope="module")
+def recorded(sine):
+    return _python_run(sine)
+
+
+def _replay(folder, records, build, run, repeat=0):
+    (folder / "in.bin").write_bytes(records.tobytes())
+    subprocess.run([*build, "-O2", f"-I{folder}", str(HERE / "embedded" / "replay.c"), str(folder / "nftsm_controller.o"),
+                    "-lm", "-o", str(folder / "replay")], check=True, capture_output=True, text=True)
+    done = subprocess.run([*run, str(folder / "replay"), str(folder / "in.bin"), str(folder / "out.bin"), str(repeat)],
+                          check=True, capture_output=True, text=True, timeout=600)
+    raw = (folder / "out.bin").read_bytes()
+    commands = np.frombuffer(raw[:records.shape[0] * 16], dtype=np.float64).reshape(-1, 2)
+    singular = int(np.frombuffer(raw[records.shape[0] * 16:], dtype=np.intc)[0])
+    return commands, singular, done.stdout
+
+
+def _ulps(a, b):
+    """Distance in units in the last place between float64 arrays of one sign."""
+    return np.abs(a.view(np.int64) - b.view(np.int64))
+
+
+def _symbols(nm, path):
+    listing = subprocess.run([nm, str(path)], check=True, capture_output=True, text=True).stdout
+    defined = {line.split()[-1] for line in listing.splitlines() if re.match(r"^[0-9a-f]+ [A-Z] ", line)}
+    undefined = {line.split()[-1] for line in listing.splitlines() if re.match(r"^\s+U ", line)}
+    return defined, undefined
+
+
+def test_host_object_matches_controller_step_bit_for_bit(tmp_path, sine, compiled, recorded):
+    _tool("gcc", "gcc")
+    exported = export_controller(sine, "host", tmp_path, compiled=compiled)
+    records, expected = recorded
+    commands, singular, stdout = _replay(tmp_path, records, ["gcc"], [], repeat=20)
+    assert records.shape[0] == 20000
+    assert np.array_equal(commands.view(np.int64), expected.view(np.int64))  # bit for bit, 20000 commands
+    assert singular == 0
+    ns = float(re.search(r"ns_per_step (\S+)", stdout).group(1))
+    stack = int(re.search(r"stack_bytes (\d+)", stdout).group(1))
+    print(f"host: object {exported.object_bytes} B, {ns / 1000:.3f} us per step, stack {stack} B")
+    assert 0 < ns < 50_000 and 0 < stack < 16_384
+    defined, undefined = _symbols("nm", exported.object)
+    assert defined == set(PUBLIC)
+    assert undefined <= LIBM
+    assert not any(name.startswith(("Py", "numba", "NRT", "_Py")) for name in undefined)
+
+
+def test_velocity_output_matches_bit_for_bit(tmp_path, sine):
+    _tool("gcc", "gcc")
+    export_controller(sine, "host", tmp_path, output="velocity")
+    records, expected = _python_run(sine, output="velocity")
+    commands, _, _ = _replay(tmp_path, records, ["gcc"], [])
+    assert np.array_equal(commands.view(np.int64), expected.view(np.int64))
+
+
+def test_aarch64_object_under_qemu_matches_bit_for_bit(tmp_path, sine, compiled, recorded):
+    _tool("aarch64-linux-gnu-gcc", "gcc-aarch64-linux-gnu")
+    _tool("qemu-aarch64", "qemu-user")
+    exported = export_controller(sine, "aarch64", tmp_path, compiled=compiled)
+    records, expected = recorded
+    commands, singular, stdout = _replay(tmp_path, records, ["aarch64-linux-gnu-gcc", "-static"], ["qemu-aarch64"])
+    ulps = _ulps(commands, expected)
+    stack = int(re.search(r"stack_bytes (\d+)", stdout).group(1))
+    print(f"aarch64: object {exported.object_bytes} B, max {ulps.max()} ulp, stack {stack} B")
+    assert ulps.max() == 0  # bit for bit: glibc's libm on AArch64 gives the host's values here
+    assert singular == 0
+    defined, undefined = _symbols("aarch64-linux-gnu-nm", exported.object) if shutil.which("aarch64-linux-gnu-nm") else (set(PUBLIC), set())
+    assert defined == set(PUBLIC) and undefined <= LIBM
+
+
+@pytest.mark.parametrize("target", ["cortex-m4", "cortex-m7", "cortex-m4-soft"])
+def test_cortex_m_object_links_with_newlib(tmp_path, sine, compiled, target):
+    _tool("arm-none-eabi-gcc", "gcc-arm-none-eabi")
+    libm = subprocess.run(["arm-none-eabi-gcc", "-print-file-name=libm.a"], capture_output=True, text=True).stdout.strip()
+    if not Path(libm).is_absolute():
+        pytest.skip("newlib's libm not found: install Debian's libnewlib-arm-none-eabi")
+    exported = export_controller(sine, target, tmp_path, compiled=compiled)
+    flags = list(TARGETS[target].cflags)
+    image = tmp_path / "image.elf"
+    built = subprocess.run(["arm-none-eabi-gcc", *flags, "-O2", f"-I{tmp_path}", str(HERE / "embedded" / "cortex_image.c"),
+                            str(exported.object), "--specs=nosys.specs", "-lm", "-o", str(image)], capture_output=True, text=True)
+    assert built.returncode == 0, built.stderr
+    unresolved = subprocess.run(["arm-none-eabi-nm", "-u", str(image)], check=True, capture_output=True, text=True).stdout
+    assert unresolved.split() == []
+    defined, undefined = _symbols("arm-none-eabi-nm", exported.object)
+    assert defined == set(PUBLIC)
+    assert all(name in LIBM or AEABI.match(name) for name in undefined), undefined
+    attributes = subprocess.run(["arm-none-eabi-readelf", "-A", str(exported.object)], check=True, capture_output=True, text=True).stdout
+    assert ("Tag_ABI_VFP_args: VFP registers" in attributes) == (not target.endswith("-soft"))
+    text = int(subprocess.run(["arm-none-eabi-size", str(exported.object)], check=True, capture_output=True,
+                              text=True).stdout.splitlines()[1].split()[0])
+    print(f"{target}: object {exported.object_bytes} B, .text {text} B")
+    assert text < 16_384
+
+
+def test_example_program_closes_two_robots(tmp_path):
+    _tool("gcc", "gcc")
+    build = tmp_path / "build"
+    done = CliRunner().invoke(main, ["export-controller", "paper-sine", "--target", "host", "--out", str(build)])
+    assert done.exit_code == 0, done.output
+    assert "controller memory 592 bytes" in done.output
+    readme = (build / "README").read_text()
+    assert "gcc -O2 -c your_loop.c" in readme and "nftsm_controller_step" in readme
+    source = ROOT / "examples" / "embedded" / "robot_loop.c"
+    subprocess.run(["gcc", "-O2", "-std=c99", "-Wall", "-Wextra", "-Werror", f"-I{build}", str(source), str(build / "nftsm_controller.o"),
+                    "-lm", "-o", str(tmp_path / "robot_loop")], check=True, capture_output=True, text=True)
+    run = subprocess.run([str(tmp_path / "robot_loop")], check=True, capture_output=True, text=True, timeout=60)
+    errors = [float(value) for value in re.findall(r"last 10 s: (\S+) m", run.stdout)]
+    assert len(errors) == 2 and max(errors) < 1e-3  # both robots track; the initial errors are ~0.2 m
+    assert "20000 samples at 1000 Hz" in run.stdout
+
+
+def test_header_compiles_as_cpp(tmp_path, sine, compiled):
+    if shutil.which("g++") is None:
+        pytest.skip("g++ not found: install Debian's g++")
+    export_controller(sine, "host", tmp_path, compiled=compiled)
+    source = tmp_path / "use.cpp"
+    source.write_text('#include "nftsm_controller.h"\nint main() { nftsm_controller_storage s; '
+                      'nftsm_controller *c = reinterpret_cast<nftsm_controller *>(&s); nftsm_controller_init(c); '
+                      'double p[3] = {0, 0, 0}, v[2] = {0, 0}, u[2]; nftsm_controller_step(c, 0.0, p, v, u); return 0; }\n')
+    subprocess.run(["g++", "-std=c++17", "-Wall", "-Werror", f"-I{tmp_path}", str(source), str(tmp_path / "nftsm_controller.o"),
+                    "-lm", "-o", str(tmp_path / "use")], check=True, capture_output=True, text=True)
+    subprocess.run([str(tmp_path / "use")], check=True)
+
+
+def test_refuses_sensor_noise_single_precision_and_unknown_targets(tmp_path, sine):
+    noisy = load_scenario("paper-sine", {**SAMPLED, "sensor.pose_std": [1e-3, 1e-3, 1e-3]})
+    with pytest.raises(ScenarioError, match="sensor noise"):
+        export_controller(noisy, "host", tmp_path)
+    with pytest.raises(ScenarioError, match="single is not available"):
+        export_controller(sine, "host", tmp_path, precision="single")
+    with pytest.raises(ScenarioError, match="unknown target"):
+        export_controller(sine, "cortex-m0", tmp_path)
+    done = CliRunner().invoke(main, ["export-controller", "paper-sine", "--target", "host", "--out", str(tmp_path),
+                                     "--set", "sensor.speed_std=[0.001, 0.001]"])
+    assert done.exit_code == 2 and "sensor noise" in done.output
+    assert not (tmp_path / "nftsm_controller.o").exists()
