@@ -10,6 +10,7 @@ nav:
   - Does the paper's claim hold?: claims.md
   - MuJoCo validation: mujoco.md
   - Exports (MCAP / ROS 2): exports.md
+  - The controller in C (robots, microcontrollers): embedded.md
   - Performance: performance.md
   - Gallery: gallery.md
   - CLI reference: cli.md
