@@ -130,10 +130,9 @@ def compile_controller(scenario: Scenario, output: str = "torque") -> CompiledCo
     code = OUTPUT_CODES[output]
     rows = total // 2
     queue_start = work_padded // 2
-    # numba freezes these global arrays into the module as constants
-    frozen = {"PARAMS": params.copy(), "INITIAL": initial}
-    PARAMS = frozen["PARAMS"]
-    INITIAL = frozen["INITIAL"]
+    # numba freezes these arrays of the closure into the module as constants
+    PARAMS = params.copy()
+    INITIAL = initial
 
     double_p = types.CPointer(float64)
 

@@ -143,7 +143,7 @@ See docs/embedded.md of nftsm.
 
 
 def undefined_symbols(path: Path) -> list[str]:
-    """Undefined symbols of an ELF object, read with llvmlite's own ELF reader when ``nm`` is absent."""
+    """Undefined symbols of an ELF object (binutils ``nm``; empty when ``nm`` is absent)."""
     try:
         listing = subprocess.run(["nm", "-u", str(path)], capture_output=True, text=True, check=True).stdout
         return sorted(line.split()[-1] for line in listing.splitlines() if line.strip())
