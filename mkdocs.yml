@@ -67,4 +67,5 @@ nav:
       - Simulation: api/simulation.md
       - Studies: api/studies.md
       - Outputs: api/outputs.md
+      - Embedded: api/embedded.md
       - Command line: api/cli.md
