@@ -55,7 +55,8 @@ Algorithms and coefficients:
   the reduced argument as a double-double; the kernels on ``[-pi/4, pi/4]`` are FDLIBM's
   ``__kernel_sin``/``__kernel_cos`` (Sun Microsystems, 1993, as in musl's ``__sin.c``/``__cos.c``)
   with their published minimax coefficients ``S1..S6`` (error < 2**-58) and ``C1..C6``
-  (error < 2**-58); the quadrant ``k mod 4`` selects and negates.
+  (error < 2**-58); the quadrant ``k mod 4`` selects and negates, by its bits (a chain of
+  ``quadrant == 1 / 2 / 3`` selects kept LLVM from vectorising the loop).
 
 No fused multiply-adds are assumed or allowed (numba compiles without ``fastmath``): results are
 the same on every x86-64 machine, vectorised or not.
@@ -319,8 +320,11 @@ def sincos(x):
     quadrant, hi, lo = _reduce_pio2(x)
     s = _kernel_sin(hi, lo)
     c = _kernel_cos(hi, lo)
-    sin_x = c if quadrant == 1 else (-s if quadrant == 2 else (-c if quadrant == 3 else s))
-    cos_x = -s if quadrant == 1 else (-c if quadrant == 2 else (s if quadrant == 3 else c))
+    odd = (quadrant & 1) != 0
+    sin_x = c if odd else s
+    sin_x = -sin_x if (quadrant & 2) != 0 else sin_x
+    cos_x = s if odd else c
+    cos_x = -cos_x if ((quadrant + 1) & 2) != 0 else cos_x
     small = abs(x) < TRIG_TINY
     sin_x = x if small else sin_x
     cos_x = 1.0 if small else cos_x
@@ -334,7 +338,8 @@ def sin(x):
     quadrant, hi, lo = _reduce_pio2(x)
     s = _kernel_sin(hi, lo)
     c = _kernel_cos(hi, lo)
-    y = c if quadrant == 1 else (-s if quadrant == 2 else (-c if quadrant == 3 else s))
+    y = c if (quadrant & 1) != 0 else s  # quadrants 0..3: s, c, -s, -c
+    y = -y if (quadrant & 2) != 0 else y
     y = x if abs(x) < TRIG_TINY else y
     return y if abs(x) <= TRIG_MAX else NAN
 
@@ -345,6 +350,7 @@ def cos(x):
     quadrant, hi, lo = _reduce_pio2(x)
     s = _kernel_sin(hi, lo)
     c = _kernel_cos(hi, lo)
-    y = -s if quadrant == 1 else (-c if quadrant == 2 else (s if quadrant == 3 else c))
+    y = s if (quadrant & 1) != 0 else c  # quadrants 0..3: c, -s, -c, s
+    y = -y if ((quadrant + 1) & 2) != 0 else y
     y = 1.0 if abs(x) < TRIG_TINY else y
     return y if abs(x) <= TRIG_MAX else NAN
