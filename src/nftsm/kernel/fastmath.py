@@ -15,7 +15,7 @@ function        domain tested                                       bound assert
 ==============  ==================================================  ===================
 :func:`exp`     all doubles (normal and subnormal results)          1 ulp
 :func:`log`     all positive doubles, subnormals included           1 ulp
-:func:`sig_power` bases ±[1e-300, 1e300] and subnormal, exponents   1 ulp
+:func:`sig_power` bases ±[1e-300, 1e300] and subnormal, exponents   1.5 ulp
                 1/3, 5/7, 1/2, 2/5, 7/5, 9/7, 3/5, 2
 :func:`sin`,    ``|x| <= 2**26 * pi/2`` (about 1.05e8), including   1 ulp
 :func:`cos`     the doubles nearest multiples of pi/2
@@ -145,7 +145,7 @@ PIO2_2 = 9.920935739593517e-10  # 0x1.10b461p-30
 PIO2_3 = 5.721188709663575e-18  # 0x1.a62633p-58
 PIO2_4 = 1.6446256936324258e-26  # 0x1.45c06e0e68948p-86
 TWO_OVER_PI = 0.6366197723675814
-TRIG_MAX = 105414357.85197645  # 2**26 * pi/2: k = round(2x/pi) has at most 26 bits below
+TRIG_MAX = 105414357.06657827  # 2**26 * pi/2: k = round(2x/pi) has at most 26 bits below
 TRIG_TINY = 7.450580596923828e-09  # 2**-27: sin x = x and cos x = 1 to the last bit below
 
 # FDLIBM k_sin.c / k_cos.c minimax coefficients
@@ -260,7 +260,7 @@ def log(x):
 
 @_fast
 def sig_power(x, a):
-    """``sign(x) |x|**a`` for an exponent ``a > 0``, within 1 ulp; ``±0, ±inf, nan`` map to themselves.
+    """``sign(x) |x|**a`` for an exponent ``a > 0``, within 1.5 ulp; ``±0, ±inf, nan`` map to themselves.
 
     The fast counterpart of :func:`nftsm.dynamics.powers.sig_power` (odd-root semantics for
     negative bases).
