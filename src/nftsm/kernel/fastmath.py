@@ -204,9 +204,11 @@ def _exp_reduced(x, tail):
     k = t - SHIFTER
     ki = f64_as_i64(t) - SHIFTER_BITS
     r = (x - k * LN2_HI) - k * LN2_LO + tail
-    p = E8 + r * (E9 + r * (E10 + r * (E11 + r * (E12 + r * E13))))
-    p = E2 + r * (E3 + r * (E4 + r * (E5 + r * (E6 + r * (E7 + r * p)))))
-    y = 1.0 + (r + r * r * p)
+    # two independent Horner halves (half the latency of one chain of 12 for a scalar call)
+    r2 = r * r
+    low = E2 + r * (E3 + r * (E4 + r * (E5 + r * (E6 + r * E7))))
+    high = E8 + r * (E9 + r * (E10 + r * (E11 + r * (E12 + r * E13))))
+    y = 1.0 + (r + r2 * (low + (r2 * r2 * r2) * high))
     k1 = ki >> 1
     k2 = ki - k1
     return (y * i64_as_f64((k1 + 1023) << 52)) * i64_as_f64((k2 + 1023) << 52)
@@ -238,8 +240,10 @@ def log_dd(x):
     p, pe = _two_prod(sh, dh)
     sl = (((f - p) - pe) - sh * dl) / dh
     z = sh * sh
-    q = L13 + z * (L15 + z * (L17 + z * (L19 + z * (L21 + z * L23))))
-    q = L3 + z * (L5 + z * (L7 + z * (L9 + z * (L11 + z * q))))
+    z2 = z * z
+    low = L3 + z * (L5 + z * (L7 + z * (L9 + z * L11)))
+    high = L13 + z * (L15 + z * (L17 + z * (L19 + z * (L21 + z * L23))))
+    q = low + (z2 * z2 * z) * high
     tail = 2.0 * sh * z * q + 2.0 * sl  # log m = 2 sh + tail
     fk = float(k)
     hi, lo = _two_sum(fk * LN2_HI, 2.0 * sh)  # fk * LN2_HI is exact
