@@ -27,8 +27,8 @@ from nftsm.simulation.single import raise_for_status, simulate
 CHUNK = 32  # robots per compiled call: bounds the trace memory (about 5 MB per robot for 20 s at 1 ms)
 
 
-def _batch_key(scenario: Scenario):
-    params = build_parameters(scenario)
+def _batch_key(scenario: Scenario, params: np.ndarray):
+    """Scenarios with the same key run in one compiled call: same law, array shapes and steps."""
     law = scenario.controller.law
     return (law.name, params.size, L.state_length(L.PLANT_CODES[scenario.robot.plant], scenario.estimator.nodes, len(law.state_names)),
             scenario.simulation.n_steps, scenario.estimator.nodes)
@@ -70,7 +70,9 @@ def _simulate_each(scenarios: Sequence[Scenario], threads: int | None, consume) 
                 consume(index, simulate(scenario))
             except SimulationDiverged as error:
                 consume(index, error)
-    keyed = sorted(((_batch_key(s), i, s) for i, s in fast), key=lambda item: (item[0], item[1]))
+    # each scenario is lowered once: its parameters give the batch key and the chunk's rows
+    lowered = [(index, scenario, build_parameters(scenario)) for index, scenario in fast]
+    keyed = sorted(((_batch_key(s, p), i, s, p) for i, s, p in lowered), key=lambda item: (item[0], item[1]))
     previous_threads = numba.get_num_threads()
     if threads:
         numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))
@@ -91,17 +93,17 @@ def _run_chunk(chunk, p_len, n_len, n_steps, nodes, buffers, consume):
     count = len(chunk)
     params = np.empty((count, p_len))
     states0 = np.empty((count, n_len))
-    for row, (_, _, scenario) in enumerate(chunk):
-        params[row] = build_parameters(scenario)
+    for row, (_, _, scenario, lowered) in enumerate(chunk):
+        params[row] = lowered
         states0[row] = initial_state(scenario, params[row])
     traces = buffers[0][:count]
     weights = buffers[1][:count]
     statuses = np.zeros(count, dtype=np.int64)
     final_steps = np.zeros(count, dtype=np.int64)
     final_states = np.empty((count, n_len))
-    law = chunk[0][2].controller.law.function_pointer()
+    law = chunk[0][2].controller.law.function_pointer()  # one law per batch key
     rk4_robots(law, params, states0, n_steps, traces, weights, statuses, final_steps, final_states)
-    for row, (_, index, scenario) in enumerate(chunk):
+    for row, (_, index, scenario, _) in enumerate(chunk):
         if statuses[row] != STATUS_OK:
             try:
                 raise_for_status(int(statuses[row]), final_steps[row] * scenario.simulation.dt, final_states[row], scenario)
