@@ -35,8 +35,20 @@ def test_chattering_index_of_sine_and_square_wave():
     assert chattering_index(t, 0.5 * np.sin(2 * np.pi * 2 * t), grid_step=1e-3) == pytest.approx(4 * 0.5 * 2, rel=1e-4)
     square = np.where(np.sin(2 * np.pi * 3 * t + 0.1) >= 0, 1.0, -1.0)
     assert chattering_index(t, square, grid_step=1e-3) == pytest.approx(2.0 * 2 * 3, rel=1e-2)
-    with pytest.raises(ValueError, match="whole multiple of the result's dt=0.0001; got grid_step=0.00015"):
-        chattering_index(t, square, grid_step=1.5e-4)
+    # a grid_step that dt does not divide uses the next multiple of dt above it (here 2e-4), never interpolates
+    assert chattering_index(t, square, grid_step=1.5e-4) == chattering_index(t, square, grid_step=2e-4)
+    with pytest.raises(ValueError, match="grid_step must be a finite number > 0; got grid_step=-0.001"):
+        chattering_index(t, square, grid_step=-1e-3)
+
+
+@pytest.mark.parametrize(("dt", "grid"), [(1e-3, 1e-3), (5e-4, 1e-3), (2e-3, 2e-3), (4e-4, 1.2e-3), (1e-2, 1e-2), (3e-4, 1.2e-3)])
+def test_chattering_works_for_every_dt_and_states_its_grid(dt, grid):
+    from nftsm.metrics import chattering_grid_step
+
+    times = np.arange(0, round(2.0 / dt) + 1) * dt
+    wave = np.sin(2 * np.pi * times)
+    assert chattering_grid_step(times, 1e-3) == pytest.approx(grid, rel=1e-9)
+    assert chattering_index(times, wave) == pytest.approx(4.0, rel=2e-2)
 
 
 def test_residual_uses_the_last_half():

@@ -117,34 +117,55 @@ def control_effort(t: np.ndarray, tau1: np.ndarray, tau2: np.ndarray) -> float:
     return _effort(*_series(t=t, tau1=tau1, tau2=tau2))
 
 
-def resample_step(t: np.ndarray, grid_step: float) -> np.ndarray:
-    """Indices of ``t`` on the common grid ``0, grid_step, 2 grid_step, ...``.
-
-    ``grid_step`` must be a whole multiple of the (uniform) step of ``t``, so no value is
-    interpolated (interpolation would smooth away the chattering being measured).
-    """
-    dt = float(t[1] - t[0])
+def chattering_stride(dt: float, grid_step: float) -> int:
+    """Samples of a result of step ``dt`` per step of the chattering grid: the smallest whole
+    number ``k >= 1`` with ``k dt >= grid_step`` (within a relative 1e-6), so the grid is never
+    finer than asked and no value is interpolated."""
+    if not (math.isfinite(dt) and dt > 0):
+        raise ValueError(f"the result's time step must be > 0; got dt={dt!r}")
+    if not (math.isfinite(grid_step) and grid_step > 0):
+        raise ValueError(f"chattering grid_step must be a finite number > 0; got grid_step={grid_step!r}")
     ratio = grid_step / dt
-    stride = int(round(ratio))
-    if stride < 1 or abs(ratio - stride) > 1e-6 * ratio:
-        raise ValueError(f"chattering grid_step must be a whole multiple of the result's dt={dt:g}; got grid_step={grid_step:g}")
-    return np.arange(0, t.size, stride)
+    return max(1, math.ceil(ratio - 1e-6 * ratio))
+
+
+def resample_step(t: np.ndarray, grid_step: float) -> np.ndarray:
+    """Indices of ``t`` on the chattering grid ``0, k dt, 2 k dt, ...`` with ``k`` from
+    :func:`chattering_stride`: ``grid_step`` itself when it is a whole multiple of the (uniform)
+    step ``dt`` of ``t``, else the next multiple of ``dt`` above it (``dt`` when ``dt > grid_step``).
+    No value is interpolated (interpolation would smooth away the chattering being measured)."""
+    if t.size < 2:
+        return np.arange(t.size)
+    return np.arange(0, t.size, chattering_stride(float(t[1] - t[0]), grid_step))
+
+
+def chattering_grid_step(t: np.ndarray, grid_step: float = 1e-3) -> float:
+    """The grid step (s) :func:`chattering_index` actually uses on the time grid ``t``."""
+    if t.size < 2:
+        return float(grid_step)
+    dt = float(t[1] - t[0])
+    return chattering_stride(dt, grid_step) * dt
 
 
 def chattering_index(t: np.ndarray, signal: np.ndarray, grid_step: float = 1e-3) -> float:
     r"""Total variation per second on a common grid: :math:`\frac{1}{T}\sum_k |u_{k+1}-u_k|`.
+
+    The grid is every ``k``-th sample, ``k`` the smallest whole number with ``k dt >= grid_step``
+    (:func:`chattering_stride`): exactly ``grid_step`` (default 1 ms) for every ``dt`` dividing
+    it, e.g. 1e-3, 5e-4, 1e-4; otherwise the next multiple of ``dt`` above it (``dt = 4e-4``: 1.2 ms;
+    ``dt = 2e-3``: 2 ms; ``dt = 0.01``: 10 ms). :func:`chattering_grid_step` gives the grid used.
 
     Parameters
     ----------
     t, signal : numpy.ndarray
         Uniform time grid (s) and the signal (e.g. a torque, N m).
     grid_step : float
-        Step of the common grid (s), a whole multiple of the step of ``t``.
+        Step of the common grid (s), > 0.
 
     Returns
     -------
     float
-        Units of the signal per second.
+        Units of the signal per second; NaN for a run shorter than one grid step.
     """
     t, signal = _series(t=t, signal=signal)
     index = resample_step(t, grid_step)
@@ -193,7 +214,9 @@ def summary_metrics(result, pose_tolerance: float = 1e-2, speed_tolerance: float
     speed_tolerance : float
         Band for the speed-error settle times (m/s, rad/s).
     chattering_grid : float
-        Common grid step (s) of the chattering index; stored as ``chattering_grid_s``.
+        Common grid step (s) asked of the chattering index; the step used (the next multiple of
+        the result's dt when dt does not divide it, see :func:`chattering_index`) is stored as
+        ``chattering_grid_s``.
     """
     t = result.t
     out: dict[str, float] = {}
@@ -208,7 +231,7 @@ def summary_metrics(result, pose_tolerance: float = 1e-2, speed_tolerance: float
         out[f"chattering_{name}"] = chattering_index(t, result[name], chattering_grid)
     out["max_abs_tau"] = max(out["max_abs_tau1"], out["max_abs_tau2"])
     out["effort"] = control_effort(t, result["tau1"], result["tau2"])
-    out["chattering_grid_s"] = chattering_grid
+    out["chattering_grid_s"] = chattering_grid_step(t, chattering_grid)
     out["pose_tolerance"] = pose_tolerance
     out["speed_tolerance"] = speed_tolerance
     return out

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import click
 
-from nftsm.cli.boundary import UserError, run_user_code
+from nftsm.cli.boundary import BoundaryGroup, UserError, run_user_code
 
 
 def _load_laws(context, parameter, references):
@@ -25,7 +25,7 @@ def _load_laws(context, parameter, references):
     return references
 
 
-@click.group(context_settings={"help_option_names": ["-h", "--help"]})
+@click.group(cls=BoundaryGroup, context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(package_name="nftsm")
 @click.option("--law", "laws", multiple=True, metavar="MODULE:FUNCTION", callback=_load_laws, expose_value=False, is_eager=True,
               help="Register a speed-loop law from outside the package (importable module); repeatable. "

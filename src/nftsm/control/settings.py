@@ -5,13 +5,13 @@ from __future__ import annotations
 
 import math
 
-from pydantic import BaseModel, ConfigDict
+from nftsm.validation import SettingsModel
 
 
-class LawSettings(BaseModel):
-    """Base of a law's settings model: frozen, unknown fields refused, every field with a default."""
-
-    model_config = ConfigDict(frozen=True, extra="forbid", validate_default=True)
+class LawSettings(SettingsModel):
+    """Base of a law's settings model: frozen, unknown fields refused, every field with a default;
+    ``true``/``false`` refused for numeric fields, and ``model_copy(update=...)`` validated
+    (:class:`nftsm.validation.SettingsModel`)."""
 
 
 class NoSettings(LawSettings):

@@ -23,10 +23,11 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 
 from nftsm.dynamics.presets import ROBOT_PRESETS
 from nftsm.errors import ScenarioError
+from nftsm.validation import NestedFieldErrors, SettingsModel, shown
 
 
-class _Settings(BaseModel):
-    model_config = ConfigDict(frozen=True, extra="forbid", validate_default=True)
+class _Settings(SettingsModel):
+    """Base of every scenario table (see :class:`nftsm.validation.SettingsModel`)."""
 
 
 def _positive(name: str, value: float) -> float:
@@ -203,15 +204,6 @@ class KinematicSettings(_Settings):
     @classmethod
     def _check_positive(cls, value: float, info) -> float:
         return _positive(info.field_name, value)
-
-
-class NestedFieldErrors(ValueError):
-    """Errors of fields inside a table that a before-validator checks itself: ``(location, message)`` pairs,
-    locations relative to the table; :func:`format_validation_error` prints each on its own line."""
-
-    def __init__(self, problems: list[tuple[str, str]]):
-        self.problems = problems
-        super().__init__("; ".join(f"{location}: {message}" for location, message in problems))
 
 
 class ControllerSettings(_Settings):
@@ -604,7 +596,7 @@ def validation_problems(error: ValidationError, root: type[BaseModel] | None = N
             table = _table_of(root, item["loc"][:-1]) if root else None
             message = f"unknown field; allowed fields here: {', '.join(table.model_fields)}" if table else "unknown field"
         elif "got" not in message and not isinstance(item.get("input"), dict):
-            message = f"{message}; got {item.get('input')!r}"
+            message = f"{message}; got {shown(item.get('input'))}"
         problems.append((location, message))
     return problems
 
@@ -636,6 +628,8 @@ def scenario_from_dict(data: dict[str, Any]) -> Scenario:
     ScenarioError
         Naming every bad field, its value and what is allowed.
     """
+    if not isinstance(data, dict):
+        raise ScenarioError(f"a scenario dict is a table of tables ([robot], [simulation], ...); got {type(data).__name__} {data!r:.80}")
     try:
         return Scenario.model_validate(data)
     except ValidationError as error:
@@ -657,10 +651,19 @@ def parse_override(text: str) -> tuple[str, Any]:
 
 def apply_overrides(data: dict[str, Any], overrides: dict[str, Any] | list[str]) -> dict[str, Any]:
     """Return a copy of ``data`` with dotted-key overrides set (``"simulation.dt": 5e-4``)."""
-    if not isinstance(overrides, dict):
+    if isinstance(overrides, (list, tuple)):
+        bad = [item for item in overrides if not isinstance(item, str)]
+        if bad:
+            raise ScenarioError(f"overrides given as a list must be 'KEY=VALUE' strings; got {shown(bad[0])} ({type(bad[0]).__name__})")
         overrides = dict(parse_override(item) for item in overrides)
+    elif not isinstance(overrides, dict):
+        raise ScenarioError(
+            f"overrides must be a dict of dotted keys or a list of 'KEY=VALUE' strings; got {type(overrides).__name__} {overrides!r:.80}"
+        )
     result = _deep_copy(data)
     for key, value in overrides.items():
+        if not isinstance(key, str) or not key or any(not part for part in key.split(".")):
+            raise ScenarioError(f"an override key is a dotted field name such as 'simulation.dt'; got key {key!r}")
         parts = key.split(".")
         node = result
         for depth, part in enumerate(parts[:-1]):
@@ -705,22 +708,36 @@ def load_scenario(source: str | Path | dict[str, Any] | Scenario, overrides: dic
     ScenarioError
         Unknown name, unreadable file, or bad fields.
     """
+    if overrides is not None and not (isinstance(overrides, dict) or (isinstance(overrides, (list, tuple)))):
+        raise ScenarioError(
+            f"overrides must be a dict of dotted keys ({{'simulation.dt': 5e-4}}) or a list of 'KEY=VALUE' strings; "
+            f"got {type(overrides).__name__} {overrides!r:.80}"
+        )
     if isinstance(source, Scenario):
         data = source.to_dict()
     elif isinstance(source, dict):
         data = source
+    elif isinstance(source, (str, Path)):
+        data = _read_scenario_toml(source)
     else:
-        data = tomllib.loads(_read_scenario_text(source))
+        raise ScenarioError(
+            f"a scenario is a shipped name, a TOML path, a dict or a Scenario; got {type(source).__name__} {source!r:.80}"
+        )
     return scenario_from_dict(apply_overrides(data, overrides or {}))
 
 
-def _read_scenario_text(source: str | Path) -> str:
+def _read_scenario_toml(source: str | Path) -> dict[str, Any]:
+    from nftsm.files import parse_toml, read_text
+
     text_source = str(source)
     if text_source in list_scenarios():
-        return (resources.files("nftsm.scenario.shipped") / f"{text_source}.toml").read_text()
+        text = (resources.files("nftsm.scenario.shipped") / f"{text_source}.toml").read_text()
+        return parse_toml(text, ScenarioError, "scenario", text_source)
     path = Path(source)
     if path.is_file():
-        return path.read_text()
+        return parse_toml(read_text(path, ScenarioError, "scenario"), ScenarioError, "scenario", str(path))
+    if path.is_dir():
+        raise ScenarioError(f"scenario {text_source!r} is a folder; name a TOML file or a shipped scenario ({', '.join(list_scenarios())})")
     raise ScenarioError(
-        f"scenario {text_source!r} is neither a shipped scenario ({', '.join(list_scenarios())}) nor a readable file"
+        f"scenario {text_source!r} is neither a shipped scenario ({', '.join(list_scenarios())}) nor a readable file; check the path"
     )

@@ -15,7 +15,6 @@ from __future__ import annotations
 import hashlib
 import json
 import math
-import tomllib
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from importlib import resources
@@ -99,17 +98,18 @@ def load_sweep(source: str | Path | dict[str, Any], base_overrides: dict[str, An
         data, name, text = source, "<dict>", ""
     else:
         name = str(source)
+        from nftsm.files import parse_toml, read_text
+
         if name in list_sweeps():
             text = resources.files("nftsm.scenario.shipped").joinpath("sweeps").joinpath(f"{name}.toml").read_text()
-        elif Path(source).is_file():
-            text = Path(source).read_text()
+        elif isinstance(source, (str, Path)) and Path(source).is_file():
+            text = read_text(source, SweepError, "sweep")
             folder = Path(source).resolve().parent
+        elif isinstance(source, (str, Path)):
+            raise SweepError(f"sweep {name!r} is neither a shipped sweep ({', '.join(list_sweeps()) or 'none'}) nor a readable file; check the path")
         else:
-            raise SweepError(f"sweep {name!r} is neither a shipped sweep ({', '.join(list_sweeps()) or 'none'}) nor a readable file")
-        try:
-            data = tomllib.loads(text)
-        except tomllib.TOMLDecodeError as error:
-            raise SweepError(f"sweep {name}: not valid TOML: {error}") from None
+            raise SweepError(f"a sweep is a shipped name, a TOML path or a dict; got {type(source).__name__} {source!r:.80}")
+        data = parse_toml(text, SweepError, "sweep", name)
     spec = parse_sweep(data)
     extra = base_overrides or {}
     if not isinstance(extra, dict):

@@ -68,6 +68,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 
 from nftsm.errors import SweepError
 from nftsm.scenario.schema import format_validation_error
+from nftsm.validation import refuse_booleans
 
 MAX_RUNS = 50_000_000
 
@@ -97,7 +98,7 @@ class _Spec(BaseModel):
             if unknown:
                 allowed = ", ".join(cls.model_fields)
                 raise ValueError(f"unknown field {', '.join(map(repr, unknown))}; allowed fields here: {allowed}")
-        return data
+        return refuse_booleans(cls, data)
 
 
 def _finite(name: str, value: float) -> float:

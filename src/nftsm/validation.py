@@ -1,0 +1,115 @@
+"""Validation shared by every settings model (scenario tables, law settings, sweep files).
+
+* :class:`NestedFieldErrors`: field errors found by a model-level validator, each with its own
+  location, so messages still name the field.
+* :func:`refuse_booleans`: a ``before`` model validator that refuses ``true``/``false`` given for
+  an integer or float field (pydantic's lax mode would read them as 1 and 0), showing the value
+  as given.
+* :func:`shown`: a value spelt as in TOML (``true``, ``[1, 2]``, ``"text"``), for messages.
+"""
+
+from __future__ import annotations
+
+import types
+import typing
+from typing import Any
+
+
+class NestedFieldErrors(ValueError):
+    """Errors of fields inside a table that a before-validator checks itself: ``(location, message)`` pairs,
+    locations relative to the table; :func:`nftsm.scenario.schema.format_validation_error` prints each on its own line."""
+
+    def __init__(self, problems: list[tuple[str, str]]):
+        self.problems = problems
+        super().__init__("; ".join(f"{location}: {message}" for location, message in problems))
+
+
+def shown(value: Any) -> str:
+    """``value`` spelt as TOML would (booleans ``true``/``false``, strings quoted, lists bracketed)."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(shown(v) for v in value) + "]"
+    if isinstance(value, str):
+        return repr(value)
+    return repr(value)
+
+
+def _numeric(annotation: Any) -> bool:
+    """Whether ``annotation`` accepts an int or float anywhere (and is not itself ``bool``)."""
+    if annotation is bool:
+        return False
+    if annotation in (int, float):
+        return True
+    origin = typing.get_origin(annotation)
+    if origin is typing.Literal:
+        return False
+    args = typing.get_args(annotation)
+    if origin in (typing.Union, types.UnionType, tuple, list, typing.Annotated) or args:
+        return any(_numeric(arg) for arg in args if arg is not Ellipsis)
+    return False
+
+
+def _has_boolean(value: Any) -> bool:
+    if isinstance(value, bool):
+        return True
+    if isinstance(value, (list, tuple)):
+        return any(_has_boolean(v) for v in value)
+    return False
+
+
+def refuse_booleans(model: type, data: Any) -> Any:
+    """``data`` unchanged, or :class:`NestedFieldErrors` naming every numeric field given a boolean.
+
+    Use as the body of a ``@model_validator(mode="before")``. A field is numeric if its annotation
+    contains ``int`` or ``float`` (tuples of numbers included); ``bool`` fields are not touched.
+    """
+    if not isinstance(data, dict):
+        return data
+    problems = []
+    for name, info in model.model_fields.items():
+        if name in data and _numeric(info.annotation) and _has_boolean(data[name]):
+            kind = "an integer" if info.annotation is int else "a number"
+            problems.append((name, f"must be {kind}, not a boolean (true/false are not numbers); got {name}={shown(data[name])}"))
+    if problems:
+        raise NestedFieldErrors(problems)
+    return data
+
+
+from pydantic import BaseModel, ConfigDict, ValidationError, model_validator  # noqa: E402
+
+
+class SettingsModel(BaseModel):
+    """Base of the scenario's tables and of the laws' settings models.
+
+    Frozen, unknown fields refused, every default validated; ``true``/``false`` refused for
+    numeric fields (:func:`refuse_booleans`); and :meth:`model_copy` with ``update`` validates the
+    copy, so a changed scenario cannot skip the checks a loaded one passes.
+    """
+
+    model_config = ConfigDict(frozen=True, extra="forbid", validate_default=True)
+
+    @model_validator(mode="before")
+    @classmethod
+    def _refuse_booleans(cls, data: Any) -> Any:
+        return refuse_booleans(cls, data)
+
+    def model_copy(self, *, update: dict[str, Any] | None = None, deep: bool = False):
+        """A copy, with ``update`` applied and validated like a new model.
+
+        Raises
+        ------
+        nftsm.errors.ScenarioError
+            If the updated copy is not valid; the message names each bad field.
+        """
+        if not update:
+            return super().model_copy(deep=deep)
+        from nftsm.errors import ScenarioError
+        from nftsm.scenario.schema import format_validation_error
+
+        fields = {**dict(self), **update}
+        try:
+            return type(self).model_validate(fields)
+        except ValidationError as error:
+            title = f"invalid {type(self).__name__} from model_copy(update={sorted(update)})"
+            raise ScenarioError(format_validation_error(error, title, type(self))) from None
