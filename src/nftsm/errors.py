@@ -63,3 +63,15 @@ class SimulationDiverged(NftsmError, RuntimeError):
 
 class SingularControl(SimulationDiverged):
     """A terminal sliding-mode law met its singularity (unbounded demand as int e -> 0, e != 0)."""
+
+
+class ResultFolderError(NftsmError, ValueError):
+    """A result folder is missing, incomplete, damaged, not a run, or taken; the message names the file and the way out."""
+
+
+class FolderLocked(ResultFolderError):
+    """Another live process is writing the folder; the message names it and the lock file."""
+
+
+class BudgetError(NftsmError, ValueError):
+    """A run or sweep would exceed the memory or disk budget; the message gives the estimate and the way out."""

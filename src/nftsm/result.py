@@ -2,7 +2,9 @@
 
 A Result is data only; metrics (:mod:`nftsm.metrics`) and figures (:mod:`nftsm.outputs.plots`) are
 functions of it. It saves to and loads from a folder of plain files: ``timeseries.csv``,
-``scenario.toml`` and ``provenance.json``, each written atomically.
+``scenario.toml``, ``provenance.json`` and ``manifest.json`` (written last): the folder is
+written beside its place and swapped in whole (:mod:`nftsm.folders`), and :meth:`Result.load`
+checks the manifest and the time series (columns, row count from the scenario, finite values).
 """
 
 from __future__ import annotations
@@ -59,6 +61,11 @@ def write_atomic(path: str | Path, text: str | bytes) -> None:
     try:
         tmp.write_bytes(text.encode() if isinstance(text, str) else text)
         move_into_place(tmp, path)
+    except OSError as error:
+        tmp.unlink(missing_ok=True)
+        if error.filename is None or str(error.filename) == str(tmp):  # name the file the user asked for
+            raise OSError(error.errno, error.strerror, str(path)) from None
+        raise
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise
@@ -106,34 +113,143 @@ class Result:
                 cols[f"W{i + 1}_{j + 1}"] = self.weights[:, i, j]
         return cols
 
-    def save(self, folder: str | Path) -> Path:
-        """Write ``timeseries.csv``, ``scenario.toml`` and ``provenance.json`` into ``folder``."""
+    def save(self, folder: str | Path, *, overwrite: bool = False, extra: dict[str, str] | None = None) -> Path:
+        """Write ``timeseries.csv``, ``scenario.toml``, ``provenance.json``, the ``extra`` files
+        (name -> text) and ``manifest.json`` into ``folder``, whole or not at all.
+
+        The files are written into a hidden sibling and swapped in (:func:`nftsm.folders.staged_folder`);
+        the CSV is streamed in chunks.
+
+        Raises
+        ------
+        ResultFolderError
+            ``folder`` holds a run and ``overwrite`` is false, holds other files, or is being written.
+        """
+        from nftsm.folders import staged_folder
+
         folder = Path(folder)
-        cols = self.columns()
-        table = np.column_stack(list(cols.values()))
-        lines = [",".join(cols)]
-        lines += [",".join(repr(float(v)) for v in row) for row in table]
-        write_atomic(folder / "timeseries.csv", "\n".join(lines) + "\n")
-        write_atomic(folder / "scenario.toml", self.scenario.to_toml())
-        write_atomic(folder / "provenance.json", json.dumps(self.provenance, indent=2, sort_keys=True) + "\n")
+        with staged_folder(folder, overwrite) as stage:
+            _write_named(stage, folder, "timeseries.csv", self._csv_chunks())
+            _write_named(stage, folder, "scenario.toml", [self.scenario.to_toml()])
+            _write_named(stage, folder, "provenance.json", [json.dumps(self.provenance, indent=2, sort_keys=True) + "\n"])
+            for name, text in (extra or {}).items():
+                _write_named(stage, folder, name, [text])
         return folder
+
+    def _csv_chunks(self, rows: int = 20_000):
+        cols = self.columns()
+        names = list(cols)
+        yield ",".join(names) + "\n"
+        n = self.t.shape[0]
+        for start in range(0, n, rows):
+            block = np.column_stack([cols[name][start:start + rows] for name in names]).tolist()
+            yield "".join(",".join(map(repr, row)) + "\n" for row in block)
 
     @classmethod
     def load(cls, folder: str | Path) -> Result:
-        """Read a folder written by :meth:`save` (bit-exact round trip)."""
+        """Read a folder written by :meth:`save` (bit-exact round trip), after checking it.
+
+        Raises
+        ------
+        ResultFolderError
+            Not a run folder, a file missing or changed since the manifest, the scenario no longer
+            valid (e.g. its reference CSV moved), or a time series of other columns, too few or too
+            many rows, unreadable or non-finite values; the message names the file and the row.
+        """
+        from nftsm.errors import ResultFolderError, ScenarioError
+        from nftsm.folders import verify_manifest
+
         folder = Path(folder)
-        scenario = load_scenario(folder / "scenario.toml")
-        with open(folder / "timeseries.csv") as handle:
-            header = handle.readline().strip().split(",")
-        data = np.loadtxt(folder / "timeseries.csv", delimiter=",", skiprows=1, ndmin=2)
-        cols = {name: data[:, i].copy() for i, name in enumerate(header)}
+        if not folder.is_dir():
+            raise ResultFolderError(f"{folder} is not a folder; give a folder written by nftsm run --out")
+        if not (folder / "scenario.toml").is_file() or not (folder / "timeseries.csv").is_file():
+            missing = [n for n in ("timeseries.csv", "scenario.toml") if not (folder / n).is_file()]
+            raise ResultFolderError(
+                f"{folder} is a folder without {' and '.join(missing)}: not a result folder (write one with nftsm run --out)"
+            )
+        verify_manifest(folder)
+        try:
+            scenario = load_scenario(folder / "scenario.toml")
+        except ScenarioError as error:
+            raise ResultFolderError(
+                f"{folder / 'scenario.toml'}: the run's scenario does not validate any more (a file it names moved?):\n{error}"
+            ) from None
+        cols = read_timeseries(folder / "timeseries.csv", scenario)
         nodes = scenario.estimator.nodes
         weights = np.stack(
             [np.stack([cols.pop(f"W{i + 1}_{j + 1}") for j in range(nodes)], axis=-1) for i in range(2)], axis=1
         )
         provenance_path = folder / "provenance.json"
-        provenance = json.loads(provenance_path.read_text()) if provenance_path.exists() else {}
+        try:
+            provenance = json.loads(provenance_path.read_text())
+        except ValueError as error:
+            raise ResultFolderError(f"{provenance_path} is not JSON ({error})") from None
         return cls(signals=cols, weights=weights, scenario=scenario, provenance=provenance)
+
+
+def _write_named(stage: Path, folder: Path, name: str, chunks) -> None:
+    """Write ``chunks`` to ``stage/name``; an OSError names ``folder/name``."""
+    try:
+        with open(stage / name, "w") as handle:
+            for chunk in chunks:
+                handle.write(chunk)
+    except OSError as error:
+        raise OSError(error.errno, error.strerror, str(folder / name)) from None
+
+
+def expected_columns(scenario: Scenario) -> list[str]:
+    """Header of a run's ``timeseries.csv``: the signals, then ``W1_1 .. W1_n, W2_1 .. W2_n``."""
+    from nftsm.kernel.layout import SIGNALS
+
+    return list(SIGNALS) + [f"W{i + 1}_{j + 1}" for i in range(2) for j in range(scenario.estimator.nodes)]
+
+
+def read_timeseries(path: str | Path, scenario: Scenario) -> dict[str, np.ndarray]:
+    """The columns of a run's ``timeseries.csv``, checked against ``scenario``.
+
+    Raises
+    ------
+    ResultFolderError
+        Naming the file and the row: empty, a header other than :func:`expected_columns`, a row that
+        does not parse, a row count other than the scenario's (:func:`nftsm.budget.output_rows`),
+        or a value that is not finite.
+    """
+    from nftsm.budget import output_rows
+    from nftsm.errors import ResultFolderError
+
+    path = Path(path)
+    redo = "write the run again (nftsm run --overwrite)"
+    with open(path, newline="") as handle:
+        header = handle.readline().strip()
+    if not header:
+        raise ResultFolderError(f"{path} is empty: no header, no rows; {redo}")
+    names = header.split(",")
+    expected = expected_columns(scenario)
+    if names != expected:
+        missing = [n for n in expected if n not in names]
+        unknown = [n for n in names if n not in expected]
+        detail = "; ".join(part for part in (
+            f"missing {', '.join(missing[:6])}" if missing else "", f"unexpected {', '.join(unknown[:6])}" if unknown else "",
+        ) if part) or "the columns are out of order"
+        raise ResultFolderError(f"{path}: the header is not that of this scenario's run ({detail}); {redo}")
+    try:
+        data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+    except ValueError as error:
+        raise ResultFolderError(f"{path}: a row does not parse ({error}; rows count from 1 after the header); {redo}") from None
+    rows = output_rows(scenario)
+    if data.shape[0] != rows:
+        sim = scenario.simulation
+        raise ResultFolderError(
+            f"{path} has {data.shape[0]} data rows; the scenario (duration {sim.duration:g} s, dt {sim.dt:g} s) gives {rows}: "
+            f"the file is truncated or not from this scenario; {redo}"
+        )
+    bad = np.argwhere(~np.isfinite(data))
+    if bad.size:
+        row, column = (int(v) for v in bad[0])
+        raise ResultFolderError(
+            f"{path}: row {row + 1} (line {row + 2}), column {names[column]} is {data[row, column]!r}, not a finite number; {redo}"
+        )
+    return {name: data[:, i].copy() for i, name in enumerate(names)}
 
 
 def result_from_trace(scenario: Scenario, trace: np.ndarray, weight_trace: np.ndarray, provenance: dict[str, Any],

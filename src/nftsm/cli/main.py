@@ -62,22 +62,25 @@ def paper(out: Path, formats: str, with_animation: bool) -> None:
 @click.argument("scenario")
 @click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE", help="Override a scenario field by dotted key; repeatable.")
 @click.option("--out", "out", type=click.Path(file_okay=False, path_type=Path), required=True, help="Output folder.")
-def run(scenario: str, overrides: tuple[str, ...], out: Path) -> None:
-    """Simulate SCENARIO (a shipped name or a TOML path) and write its time series and metrics."""
-    from nftsm.errors import SimulationDiverged
+@click.option("--overwrite", is_flag=True, help="Replace the run already in --out.")
+def run(scenario: str, overrides: tuple[str, ...], out: Path, overwrite: bool) -> None:
+    """Simulate SCENARIO (a shipped name or a TOML path) and write its time series and metrics.
+
+    The folder is written whole or not at all (beside its place, then swapped in) and ends with
+    manifest.json; a folder holding a run is replaced only with --overwrite.
+    """
+    from nftsm.budget import check_disk
+    from nftsm.folders import check_run_target
     from nftsm.metrics import summary_metrics
-    from nftsm.result import write_atomic
     from nftsm.scenario.schema import load_scenario
     from nftsm.simulation.single import simulate
 
     resolved = run_user_code(load_scenario, scenario, list(overrides))
-    try:
-        result = simulate(resolved)
-    except SimulationDiverged as error:
-        raise click.ClickException(str(error)) from None
-    result.save(out)
+    check_run_target(out, overwrite)  # before the work, and again under the lock when writing
+    check_disk(resolved, out)
+    result = simulate(resolved)
     metrics = summary_metrics(result)
-    write_atomic(out / "metrics.json", json.dumps(metrics, indent=2, allow_nan=True) + "\n")
+    result.save(out, overwrite=overwrite, extra={"metrics.json": json.dumps(metrics, indent=2, allow_nan=True) + "\n"})
     click.echo(
         f"{resolved.name}: settle e1 {metrics['settle_e1']:.4g} s, e2 {metrics['settle_e2']:.4g} s; "
         f"max |tau| {metrics['max_abs_tau']:.4g} N m; IAE x_e {metrics['iae_x_e']:.4g}; wrote {out}"
@@ -120,8 +123,6 @@ def _load_result(source: str):
     from nftsm.simulation.single import simulate
 
     if Path(source).is_dir():
-        if not (Path(source) / "timeseries.csv").is_file():
-            raise UserError(f"{source} is a folder without timeseries.csv: not a result folder (write one with nftsm run)")
         return Result.load(source)
     return simulate(run_user_code(_load, source))
 

@@ -15,6 +15,7 @@ from itertools import groupby
 
 import numpy as np
 
+from nftsm.budget import check_memory
 from nftsm.errors import SimulationDiverged
 from nftsm.kernel import layout as L
 from nftsm.kernel.lowering import build_parameters, initial_state
@@ -80,6 +81,7 @@ def _simulate_each(scenarios: Sequence[Scenario], threads: int | None, consume) 
             # one set of trace buffers per group, reused by its chunks: fresh ones cost a page
             # fault per 4 kB on first touch, which serialises the threads in the kernel
             size = min(CHUNK, len(members))
+            check_memory(members[0][2], runs=size, copies=1)
             buffers = (np.empty((size, n_steps + 1, L.N_SIGNALS)), np.empty((size, n_steps + 1, 2 * nodes)))
             for start in range(0, len(members), CHUNK):
                 _run_chunk(members[start:start + CHUNK], p_len, n_len, n_steps, nodes, buffers, consume)

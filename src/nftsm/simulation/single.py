@@ -18,6 +18,7 @@ import time
 
 import numpy as np
 
+from nftsm.budget import check_memory
 from nftsm.errors import SimulationDiverged, SingularControl
 from nftsm.kernel import layout as L
 from nftsm.kernel.lowering import build_parameters, initial_state, state_names
@@ -72,9 +73,16 @@ def simulate(scenario: Scenario | str, overrides: dict | list[str] | None = None
     ------
     SimulationDiverged
         NaN/Inf or a state beyond ``simulation.state_bound``, with the time and the state.
+    ScenarioError
+        The scenario does not validate (it is validated again here, whatever built it).
+    BudgetError
+        The run's trace would exceed the memory budget (:mod:`nftsm.budget`); nothing is allocated.
     """
     if not isinstance(scenario, Scenario) or overrides:
         scenario = load_scenario(scenario, overrides)
+    else:  # a Scenario changed without validation (model_construct, object.__setattr__) must not run
+        scenario = load_scenario(scenario)
+    check_memory(scenario)
     if scenario.robot.plant in PLANT_SIMULATORS:
         module, function = PLANT_SIMULATORS[scenario.robot.plant].split(":")
         return getattr(importlib.import_module(module), function)(scenario)
