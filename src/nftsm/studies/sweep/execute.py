@@ -15,12 +15,22 @@ from typing import Any
 
 import numpy as np
 
-from nftsm.errors import SweepError, SweepInterrupted
+from nftsm.budget import check_memory
+from nftsm.errors import BudgetError, SweepError, SweepInterrupted
+from nftsm.folders import FolderLock, remove_leftovers
 from nftsm.result import write_atomic
 from nftsm.scenario.schema import Scenario, ScenarioError
 from nftsm.studies.sweep.chunks import METRIC_ALIASES, add_derived_metrics, plan_chunks, resolve_metric, run_chunk
 from nftsm.studies.sweep.plan import INDEX_COLUMNS, Plan, Sweep, build_plan, canonical_json, load_sweep
-from nftsm.studies.sweep.store import merge_parts, prepare_folder, require_pyarrow, scan_parts, write_parquet, write_part
+from nftsm.studies.sweep.store import (
+    LOCK_NAME,
+    merge_parts,
+    prepare_folder,
+    require_pyarrow,
+    scan_parts,
+    write_parquet,
+    write_part,
+)
 from nftsm.studies.sweep.summary import summarize, write_figures
 
 DEFAULT_CHUNK_SIZE = 100
@@ -205,6 +215,19 @@ def run_sweep(
     n_target = plan.n_runs if limit is None else min(limit, plan.n_runs)
     _validate_runs(plan, n_target)
     out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise SweepError(f"--out {out} is a file, not a folder")
+    with FolderLock(out / LOCK_NAME, out):
+        return _run_locked(sweep, plan, out, n_target, summary_spec, started, chunk_size=chunk_size, resume=resume,
+                           overwrite=overwrite, workers=workers, scheduler=scheduler, retries=retries, progress=progress,
+                           figures=figures, task=_task)
+
+
+def _run_locked(sweep, plan, out, n_target, summary_spec, started, *, chunk_size, resume, overwrite, workers, scheduler,
+                retries, progress, figures, task) -> SweepOutcome:
+    """:func:`run_sweep` once ``out`` is locked: prepare the folder, run the chunks still to do, merge."""
+    for folder in (out, out / "figures"):
+        remove_leftovers(folder)  # writes killed before they finished
     prepare_folder(out, plan, resume, overwrite)
     parts = out / "parts"
     finished = scan_parts(parts, plan.plan_hash)
@@ -223,7 +246,7 @@ def run_sweep(
         ran += chunk[1] - chunk[0]
         bar.update(chunk[1] - chunk[0])
 
-    task = _task or run_chunk
+    task = task or run_chunk
     try:
         if chunks:
             if workers is None and scheduler is None:
@@ -257,8 +280,8 @@ def _validate_runs(plan: Plan, n_target: int) -> None:
     bad = []
     for run in range(n_target):
         try:
-            plan.scenario(run)
-        except ScenarioError as error:
+            check_memory(plan.scenario(run))
+        except (ScenarioError, BudgetError) as error:
             bad.append((run, error))
             if len(bad) >= 3:
                 break

@@ -255,7 +255,7 @@ class Plan:
     sweep : Sweep
     columns : list of ParamColumn
     values : dict
-        Column name -> list of length ``n_runs``.
+        Column name -> :class:`LazyColumn` of length ``n_runs`` (values computed when read).
     n_runs, n_grid_points, n_samples : int
     grid_shape : tuple of int
     keys : list of str
@@ -266,7 +266,7 @@ class Plan:
 
     sweep: Sweep
     columns: list[ParamColumn]
-    values: dict[str, list[Any]]
+    values: dict[str, Any]
     n_runs: int
     n_grid_points: int
     n_samples: int
@@ -409,11 +409,69 @@ def _dtype(values: list[Any], name: str) -> str:
     raise SweepError(f"column {name}: values must all be numbers, all strings or all booleans; got {sorted(k.__name__ for k in kinds)}")
 
 
+class LazyColumn(Sequence):
+    """The values of one plan column, computed run by run when read (a plan of 5e7 runs takes no memory).
+
+    Behaves as a read-only list: ``len``, indexing, slicing (a list), iteration, ``==``.
+    """
+
+    def __init__(self, n: int, value, dtype: str):
+        self._n = n
+        self._value = value
+        self._dtype = dtype
+
+    def __len__(self) -> int:
+        return self._n
+
+    def __getitem__(self, index):
+        if isinstance(index, slice):
+            return [self[i] for i in range(*index.indices(self._n))]
+        index = int(index)
+        if index < 0:
+            index += self._n
+        if not 0 <= index < self._n:
+            raise IndexError(f"run {index} is outside 0..{self._n - 1}")
+        value = self._value(index)
+        return float(value) if self._dtype == "float64" else value
+
+    def __eq__(self, other) -> bool:
+        if isinstance(other, (LazyColumn, list, tuple)):
+            return len(self) == len(other) and all(a == b for a, b in zip(self, other))
+        return NotImplemented
+
+    __hash__ = None
+
+    def __repr__(self) -> str:
+        head = ", ".join(repr(v) for v in self[:5])
+        return f"LazyColumn([{head}{', ...' if self._n > 5 else ''}], n={self._n})"
+
+
+def _component(value, comp):
+    return value if comp is None else value[comp]
+
+
+def _spec_dtype(item, comp, name: str) -> str:
+    """The dtype of a sampler column, from its spec (not from drawn values)."""
+    part = item[comp] if isinstance(item, tuple) else item
+    if isinstance(part, float) or isinstance(part, (RangeSpec, Uniform, LogUniform, Normal)):
+        return "float64"
+    if isinstance(part, Integers):
+        return "int64"
+    if isinstance(part, Choice):
+        values = part.values
+        if comp is not None and values and isinstance(values[0], list):
+            values = [v[comp] for v in values]
+        return _dtype(list(values), name)
+    return "float64"  # pragma: no cover - exhaustive
+
+
 def build_plan(sweep: Sweep) -> Plan:
-    """Expand a sweep into runs.
+    """Expand a sweep into runs, lazily: a column's values are computed when read.
 
     Run ``i`` is grid point ``i // n_samples`` and sample ``i % n_samples``; its values depend
-    only on the sweep (seed, spec, base), never on how the runs are executed.
+    only on the sweep (seed, spec, base), never on how the runs are executed, nor on how many
+    runs are read (``--limit`` draws only the runs it keeps; a Latin hypercube is drawn whole,
+    at most :data:`~nftsm.studies.sweep.spec.MAX_LATIN_HYPERCUBE` points).
 
     Parameters
     ----------
@@ -423,52 +481,75 @@ def build_plan(sweep: Sweep) -> Plan:
     -------
     Plan
     """
+    import functools
+
     spec = sweep.spec
     base_dict = sweep.base.to_dict()
     n_samples = spec.n_samples
     grid = spec.grid or {}
     grid_shape = tuple(len(v) for v in grid.values())
     n_grid = math.prod(grid_shape) if grid else 1
-    per_key: dict[str, list[Any]] = {}
-    sections: dict[str, str] = {}
-    if grid:
-        index = np.unravel_index(np.arange(n_grid), grid_shape)
-        for axis, (key, values) in enumerate(grid.items()):
-            per_point = [values[i] for i in index[axis]]
-            per_key[key] = [v for v in per_point for _ in range(n_samples)]
-            sections[key] = "grid"
-    if spec.sampler is not None:
-        for key, values in _sample_keys(spec, base_dict).items():
-            per_key[key] = values * n_grid
-            sections[key] = spec.sampler_name
+    n_runs = n_grid * n_samples
     columns: list[ParamColumn] = []
-    flat: dict[str, list[Any]] = {}
+    flat: dict[str, LazyColumn] = {}
     widths: dict[str, int | None] = {}
-    for key, values in per_key.items():
+    keys: list[str] = []
+
+    def add(key: str, section: str, value_of, dtype_of) -> None:
         current = _field_value(base_dict, key)
         width = len(current) if isinstance(current, list) else None
         widths[key] = width
-        if width is None:
-            parts = [(key, None, values)]
-        else:
-            parts = [(f"{key}[{i}]", i, [v[i] for v in values]) for i in range(width)]
-        for name, comp, column in parts:
-            dtype = _dtype(column, name)
-            if dtype == "float64":
-                column = [float(v) for v in column]
-            flat[name] = column
-            columns.append(ParamColumn(name=name, key=key, component=comp, section=sections[key], dtype=dtype))
+        keys.append(key)
+        parts = [(key, None)] if width is None else [(f"{key}[{i}]", i) for i in range(width)]
+        for name, comp in parts:
+            dtype = dtype_of(comp, name)
+            flat[name] = LazyColumn(n_runs, functools.partial(lambda run, c, f: _component(f(run), c), c=comp, f=value_of), dtype)
+            columns.append(ParamColumn(name=name, key=key, component=comp, section=section, dtype=dtype))
+
+    for axis, (key, values) in enumerate(grid.items()):
+        def grid_value(run, axis=axis, values=values):
+            return values[int(np.unravel_index(run // n_samples, grid_shape)[axis])]
+
+        add(key, "grid", grid_value, lambda comp, name, values=values: _dtype([_component(v, comp) for v in values], name))
+    if spec.sampler is not None:
+        for key, draw in _sample_draws(spec, base_dict).items():
+            item = spec.sampler.params[key]
+            add(key, spec.sampler_name, lambda run, draw=draw: draw(run % n_samples),
+                lambda comp, name, item=item: _spec_dtype(item, comp, name))
     return Plan(
         sweep=sweep,
         columns=columns,
         values=flat,
-        n_runs=n_grid * n_samples,
+        n_runs=n_runs,
         n_grid_points=n_grid,
         n_samples=n_samples,
         grid_shape=grid_shape,
-        keys=list(per_key),
+        keys=keys,
         widths=widths,
     )
+
+
+def _sample_draws(spec: SweepSpec, base_dict: dict[str, Any]) -> dict[str, Any]:
+    """Sampler key -> ``draw(sample)``, the key's value (scalar or list) in sample ``sample``."""
+    import functools
+
+    section = spec.sampler_name
+    sampler = spec.sampler
+    if section == "latin_hypercube":
+        table = _sample_keys(spec, base_dict)  # drawn jointly; n is bounded by MAX_LATIN_HYPERCUBE
+        return {key: table[key].__getitem__ for key in sampler.params}
+    salt = _SALT[section]
+    out = {}
+    for key, item in sampler.params.items():
+        current = _field_value(base_dict, key)
+        width = len(current) if isinstance(current, list) else None
+
+        @functools.lru_cache(maxsize=4096)
+        def draw(sample, item=item, current=current, width=width, key_id=_key_id(key)):
+            return _draw(item, _rng(spec.seed, salt, sample, key_id), current, width)
+
+        out[key] = draw
+    return out
 
 
 def canonical_json(data: Any) -> str:

@@ -71,6 +71,13 @@ from nftsm.scenario.schema import format_validation_error
 from nftsm.validation import refuse_booleans
 
 MAX_RUNS = 50_000_000
+"""Most runs a sweep may have (plans are drawn lazily, so only the runs read cost anything)."""
+
+MAX_GRID_NUM = 100_000
+"""Most values of one ``{ low, high, num }`` grid axis (checked before the values are made)."""
+
+MAX_LATIN_HYPERCUBE = 1_000_000
+"""Most points of a ``[latin_hypercube]`` (drawn jointly, so held in memory)."""
 
 #: Metrics tabulated (quantiles) and plotted (histograms) by default.
 KEY_METRICS = (
@@ -147,8 +154,8 @@ class GridRangeSpec(_Spec):
     @model_validator(mode="after")
     def _check(self):
         _ordered(self.low, self.high)
-        if self.num < 2:
-            raise ValueError(f"num must be >= 2 (for one value write a list); got num={self.num}")
+        if not 2 <= self.num <= MAX_GRID_NUM:
+            raise ValueError(f"num must be an integer from 2 to {MAX_GRID_NUM} (for one value write a list); got num={self.num}")
         if self.scale == "log" and self.low <= 0:
             raise ValueError(f"bad range: scale='log' needs low > 0; got low={self.low!r}")
         return self
@@ -435,6 +442,13 @@ class RandomSpec(_SamplerSpec):
 
 class LatinHypercubeSpec(RandomSpec):
     """``[latin_hypercube]``: ``n`` points of a scrambled Latin hypercube over the ranges."""
+
+    @field_validator("n")
+    @classmethod
+    def _check_points(cls, value: int) -> int:
+        if value > MAX_LATIN_HYPERCUBE:
+            raise ValueError(f"n must be at most {MAX_LATIN_HYPERCUBE} for a Latin hypercube (drawn whole); got n={value}")
+        return value
 
 
 class MonteCarloSpec(_SamplerSpec):

@@ -29,6 +29,8 @@ from nftsm.studies.sweep.plan import FORMAT_VERSION, Plan
 _PART_PATTERN = re.compile(r"^runs-(\d+)-(\d+)\.parquet$")
 _ARTEFACTS = ("plan.json", "sweep.toml", "runs.parquet", "summary.md")
 _ARTEFACT_DIRS = ("parts", "figures")
+LOCK_NAME = ".nftsm.lock"
+"""The lock file of a sweep folder (:class:`nftsm.folders.FolderLock`), held while a sweep writes it."""
 
 
 def require_pyarrow():
@@ -166,7 +168,7 @@ def prepare_folder(out: Path, plan: Plan, resume: bool, overwrite: bool) -> None
     plan_path = out / "plan.json"
     if out.exists() and not out.is_dir():
         raise SweepError(f"--out {out} is a file, not a folder")
-    occupied = out.is_dir() and any(out.iterdir())
+    occupied = out.is_dir() and any(p.name != LOCK_NAME for p in out.iterdir())
     if occupied:
         if not plan_path.is_file():
             raise SweepError(f"{out} is not empty and holds no sweep (no plan.json); choose a new or empty folder")
