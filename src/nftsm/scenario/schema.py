@@ -153,15 +153,28 @@ class ReferenceSettings(_Settings):
 
 def _read_reference_csv(file: str):
     """Read and check a reference CSV (header with t, x, y); errors name reference.file."""
+    import io
+    import warnings
+
     import numpy as np
 
     path = Path(file)
     if not file or not path.is_file():
-        raise ValueError(f"file must name a readable CSV file for kind='csv'; got file={file!r}")
+        raise ValueError(f"file must name a readable CSV file for kind='csv' (moved or deleted? fix reference.file); got file={file!r}")
     try:
-        table = np.genfromtxt(path, delimiter=",", names=True, dtype=float, ndmin=1)
+        text = path.read_bytes().decode("utf-8")
+    except OSError as error:
+        raise ValueError(f"file {file!r} cannot be read ({error.strerror}); check its permissions") from None
+    except UnicodeDecodeError:
+        raise ValueError(f"file {file!r} is not a UTF-8 text file (binary?); give a CSV with a header t,x,y") from None
+    if not text.strip():
+        raise ValueError(f"file {file!r} is empty; give a CSV with a header t,x,y and at least 2 rows")
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            table = np.genfromtxt(io.StringIO(text), delimiter=",", names=True, dtype=float, ndmin=1)
     except ValueError as error:
-        raise ValueError(f"file {file!r} is not a CSV table with a header: {error}") from None
+        raise ValueError(f"file {file!r} is not a CSV table with a header t,x,y: {error}") from None
     names = table.dtype.names or ()
     missing = [c for c in ("t", "x", "y") if c not in names]
     if missing:
@@ -595,7 +608,7 @@ def validation_problems(error: ValidationError, root: type[BaseModel] | None = N
         elif item["type"] == "extra_forbidden":
             table = _table_of(root, item["loc"][:-1]) if root else None
             message = f"unknown field; allowed fields here: {', '.join(table.model_fields)}" if table else "unknown field"
-        elif "got" not in message and not isinstance(item.get("input"), dict):
+        elif "; got" not in message and not isinstance(item.get("input"), dict):
             message = f"{message}; got {shown(item.get('input'))}"
         problems.append((location, message))
     return problems
