@@ -14,3 +14,4 @@ nav:
   - Gallery: gallery.md
   - CLI reference: cli.md
   - Scenario file reference: scenario-reference.md
+  - Trust boundary and robustness: trust.md
