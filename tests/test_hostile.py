@@ -435,7 +435,7 @@ DAMAGE = [
     ("no-manifest", remove("manifest.json"), ("manifest.json", "--overwrite")),
     ("half-the-rows", truncate_rows(100, manifest=False), ("timeseries.csv", "changed or damaged")),
     ("nan-in-reference", edit_cell(50, "x_r", "nan", manifest=False), ("timeseries.csv", "changed or damaged")),
-    ("half-the-rows-consistent-manifest", truncate_rows(100, manifest=True), ("timeseries.csv", "99 data rows", "gives 201")),
+    ("half-the-rows-consistent-manifest", truncate_rows(100, manifest=True), ("timeseries.csv", "99 data rows", "201 rows from 0")),
     ("nan-in-reference-consistent-manifest", edit_cell(50, "x_r", "nan", manifest=True), ("timeseries.csv", "row 50", "x_r", "not a finite")),
     ("inf-in-torque", edit_cell(7, "tau1", "inf", manifest=True), ("row 7", "tau1")),
     ("text-in-a-cell", edit_cell(9, "x", "abc", manifest=True), ("timeseries.csv", "does not parse", "abc")),

@@ -211,8 +211,8 @@ def read_timeseries(path: str | Path, scenario: Scenario) -> dict[str, np.ndarra
     ------
     ResultFolderError
         Naming the file and the row: empty, a header other than :func:`expected_columns`, a row that
-        does not parse, a row count other than the scenario's (:func:`nftsm.budget.output_rows`),
-        or a value that is not finite.
+        does not parse, rows not spanning ``[0, duration]`` on the ``dt`` grid (or the ``sample_time``
+        grid of a MuJoCo run), or a value that is not finite.
     """
     from nftsm.budget import output_rows
     from nftsm.errors import ResultFolderError
@@ -236,12 +236,15 @@ def read_timeseries(path: str | Path, scenario: Scenario) -> dict[str, np.ndarra
         data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
     except ValueError as error:
         raise ResultFolderError(f"{path}: a row does not parse ({error}; rows count from 1 after the header); {redo}") from None
-    rows = output_rows(scenario)
-    if data.shape[0] != rows:
-        sim = scenario.simulation
+    sim = scenario.simulation
+    rows = {output_rows(scenario), int(round(sim.duration / sim.sample_time)) + 1}  # the dt grid, or the sample grid
+    t = data[:, 0] if data.size else data.reshape(-1)
+    if data.shape[0] not in rows or t[0] != 0.0 or abs(t[-1] - sim.duration) > 1e-9 * max(1.0, sim.duration):
+        shown = " or ".join(str(r) for r in sorted(rows))
+        span = f", t from {t[0]:g} to {t[-1]:g} s" if t.size else ""
         raise ResultFolderError(
-            f"{path} has {data.shape[0]} data rows; the scenario (duration {sim.duration:g} s, dt {sim.dt:g} s) gives {rows}: "
-            f"the file is truncated or not from this scenario; {redo}"
+            f"{path} has {data.shape[0]} data rows{span}; the scenario (duration {sim.duration:g} s, dt {sim.dt:g} s) gives "
+            f"{shown} rows from 0 to {sim.duration:g} s: the file is truncated or not from this scenario; {redo}"
         )
     bad = np.argwhere(~np.isfinite(data))
     if bad.size:
