@@ -57,6 +57,7 @@ nav:
   - Gallery: gallery.md
   - CLI reference: cli.md
   - Scenario file reference: scenario-reference.md
+  - Trust boundary and robustness: trust.md
   - API reference:
       - api/index.md
       - Top level: api/top-level.md
