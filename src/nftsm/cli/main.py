@@ -169,6 +169,35 @@ def export(source: str, fmt: str, out: Path, every: int) -> None:
 
 
 @main.command()
+@click.argument("source", metavar="SCENARIO|RESULT_DIR")
+@click.option("--rate", type=float, default=1.0, show_default=True, help="Simulated seconds per wall-clock second.")
+@click.option("--port", type=click.IntRange(0, 65535), default=8765, show_default=True, help="TCP port on 127.0.0.1 (0: a free one).")
+@click.option("--every", type=click.IntRange(min=1), default=10, show_default=True, help="Stream every N-th sample.")
+@click.option("--wait/--no-wait", default=True, show_default=True, help="Wait for a client to subscribe before starting.")
+@click.option("--loop", is_flag=True, help="Start again at the end, until interrupted.")
+def stream(source: str, rate: float, port: int, every: int, wait: bool, loop: bool) -> None:
+    """Serve a run live over the Foxglove WebSocket protocol (same topics as export --format mcap)."""
+    if not (0 < rate < float("inf")):
+        raise UserError(f"--rate must be a finite number > 0; got {rate}")
+    from nftsm.outputs.stream import stream_result
+
+    result = _load_result(source)
+
+    def ready(url: str) -> None:
+        click.echo(f"serving {url} (Foxglove: Open connection > Foxglove WebSocket; layout docs/foxglove-layout.json)"
+                   + ("; waiting for a client" if wait else ""))
+
+    try:
+        summary = stream_result(result, rate=rate, port=port, every=every, wait_for_client=None if wait else 0.0, loop=loop, on_ready=ready)
+    except ImportError as error:
+        raise UserError(str(error)) from None
+    except KeyboardInterrupt:  # pragma: no cover - interactive
+        click.echo("stopped")
+        return
+    click.echo(f"sent {summary.total_messages} messages in {summary.seconds:.1f} s ({summary.passes} pass(es))")
+
+
+@main.command()
 @click.option("--json", "as_json", is_flag=True, help="Print a JSON object.")
 @click.option("--quick", is_flag=True, help="Fewer repeats and no N = 10000 batch.")
 def bench(as_json: bool, quick: bool) -> None:
