@@ -169,6 +169,24 @@ def export(source: str, fmt: str, out: Path, every: int) -> None:
 
 
 @main.command()
+@click.argument("scenario", default="paper-sine")
+@click.option("--port", type=click.IntRange(0, 65535), default=5006, show_default=True, help="TCP port on 127.0.0.1.")
+@click.option("--show/--no-show", default=False, show_default=True, help="Open a browser tab.")
+def app(scenario: str, port: int, show: bool) -> None:
+    """Tune the laws by hand in the browser: two laws side by side, plots and metrics on every change."""
+    try:
+        from nftsm.app import serve
+    except ImportError as error:  # pragma: no cover - the package itself imports without Panel
+        raise UserError(str(error)) from None
+    run_user_code(_load, scenario)
+    click.echo(f"serving http://127.0.0.1:{port}/ (Ctrl-C to stop)")
+    try:
+        serve(scenario, port=port, show=show)
+    except ImportError as error:
+        raise UserError(str(error)) from None
+
+
+@main.command()
 @click.argument("source", metavar="SCENARIO|RESULT_DIR")
 @click.option("--rate", type=float, default=1.0, show_default=True, help="Simulated seconds per wall-clock second.")
 @click.option("--port", type=click.IntRange(0, 65535), default=8765, show_default=True, help="TCP port on 127.0.0.1 (0: a free one).")
