@@ -10,6 +10,7 @@ nav:
   - Does the paper's claim hold?: claims.md
   - MuJoCo validation: mujoco.md
   - Exports (MCAP / ROS 2): exports.md
+  - Tune it live (app, notebooks, Foxglove): app.md
   - Performance: performance.md
   - Gallery: gallery.md
   - CLI reference: cli.md
