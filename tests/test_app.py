@@ -292,6 +292,7 @@ def test_monte_carlo_runs_in_the_background_and_cancels(browser, server):
     assert final[0] == "done" and "12 / 12 runs" in final[1], final
     bars = browser.execute_script("return Bokeh.documents[0].get_model_by_name('nftsm-mc-a').data.top.reduce((a, b) => a + b, 0)")
     assert bars == 6
+    browser.execute_script("nftsmDeep('.nftsm-mc-status').scrollIntoView()")
     browser.save_screenshot(str(SHOTS / "app-monte-carlo.png"))
 
     browser.execute_script(f"const i = {limit}; i.value = '2000'; i.dispatchEvent(new Event('change'));")
