@@ -53,6 +53,7 @@ nav:
   - MuJoCo validation: mujoco.md
   - Exports (MCAP / ROS 2): exports.md
   - The controller in C (robots, microcontrollers): embedded.md
+  - Tune it live (app, notebooks, Foxglove): app.md
   - Performance: performance.md
   - Gallery: gallery.md
   - CLI reference: cli.md
@@ -69,4 +70,5 @@ nav:
       - Studies: api/studies.md
       - Outputs: api/outputs.md
       - Embedded: api/embedded.md
+      - App: api/app.md
       - Command line: api/cli.md
