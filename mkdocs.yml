@@ -18,6 +18,10 @@ theme:
     - content.code.copy
 plugins:
   - search
+  - mkdocs-jupyter:
+      execute: false           # tests/test_notebooks.py executes them; the site shows them as committed
+      include_requirejs: false # nothing fetched from a CDN
+      include_source: true
   - mkdocstrings:
       default_handler: python
       handlers:
@@ -54,6 +58,10 @@ nav:
   - Exports (MCAP / ROS 2): exports.md
   - The controller in C (robots, microcontrollers): embedded.md
   - Tune it live (app, notebooks, Foxglove): app.md
+  - Notebooks:
+      - A paper figure: notebooks/paper-figure.ipynb
+      - Tune two gains: notebooks/tune-gains.ipynb
+      - A small Monte Carlo: notebooks/monte-carlo.ipynb
   - Performance: performance.md
   - Gallery: gallery.md
   - CLI reference: cli.md

@@ -51,3 +51,10 @@ def test_site_builds_strictly(tmp_path):
                                cwd=ROOT, capture_output=True, text=True)
     assert completed.returncode == 0, completed.stderr
     assert (tmp_path / "site" / "claims" / "index.html").exists()
+    # the notebooks are rendered into the site, and no page loads a script or style sheet from the network
+    for notebook in ("paper-figure", "tune-gains", "monte-carlo"):
+        assert (tmp_path / "site" / "notebooks" / notebook / "index.html").exists(), notebook
+    for page in (tmp_path / "site").rglob("*.html"):
+        text = page.read_text()
+        assert not re.search(r'<script[^>]+src="https?://', text), page
+        assert not re.search(r'<link[^>]+rel="stylesheet"[^>]+href="https?://', text), page
