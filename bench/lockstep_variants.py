@@ -137,8 +137,8 @@ def _access(layout):
     if layout == "2d":
         return (lambda k: f"S[{k}, i]"), (lambda k: f"Rt[{k}, i]"), "S, Rt", "S.shape[1]"
     if layout == "1d":
-        return ((lambda k: f"s{k}[i]"), (lambda k: f"d{k}[i]"),
-                ", ".join([f"s{k}" for k in range(NSTATE)] + [f"d{k}" for k in range(NSTATE)]),
+        return ((lambda k: f"s{k}[i]"), (lambda k: f"o{k}[i]"),
+                ", ".join([f"s{k}" for k in range(NSTATE)] + [f"o{k}" for k in range(NSTATE)]),
                 "s0.shape[0]")
     return (lambda k: f"S[{k} * B + i]"), (lambda k: f"Rt[{k} * B + i]"), "S, Rt", "B"
 
@@ -208,8 +208,8 @@ def source(layout, params, rbf_mode, write):
 def source_outside(layout, params):
     """RBF node loop outside the robot loop: pass 1 errors, pass 2 nodes, pass 3 the rest.
 
-    The speed errors go to the rate rows 5 and 10 as scratch (overwritten in pass 2), the
-    estimates to rows 3 and 4 (overwritten in pass 3), so no allocation."""
+    The speed errors go to the rate rows 0 and 1 as scratch, the estimates to rows 3 and 4
+    (all overwritten in pass 3), so no allocation."""
     sread, swrite, arrays, n = _access(layout)
     sig, consts, loop_params = _param_bindings(params)
     nm = {s: sread(k) for k, s in enumerate(STATE)}
@@ -221,11 +221,11 @@ def source_outside(layout, params):
     src += "    for i in range(n):\n" + loop_params
     src += (f"        x_e, y_e, th_e = pose_error({nm['x']}, {nm['y']}, {nm['th']}, x_r, y_r, th_r)\n"
             "        v_c, w_c = backstepping_velocity(x_e, y_e, th_e, v_r, w_r, k1, k2, k3)\n"
-            f"        {swrite(13)} = {nm['v']} - v_c\n        {swrite(14)} = {nm['w']} - w_c\n"
+            f"        {swrite(0)} = {nm['v']} - v_c\n        {swrite(1)} = {nm['w']} - w_c\n"
             f"        {swrite(3)} = 0.0\n        {swrite(4)} = 0.0\n")
     for j in range(5):
         src += "    for i in range(n):\n" + loop_params
-        src += (f"        e1 = {swrite(13)}\n        e2 = {swrite(14)}\n"
+        src += (f"        e1 = {swrite(0)}\n        e2 = {swrite(1)}\n"
                 f"        aj = rbf_activation(e1, c{j}, width, GAUSSIAN)\n"
                 f"        bj = rbf_activation(e2, c{j}, width, GAUSSIAN)\n"
                 f"        {swrite(3)} += {sread(5 + j)} * aj\n"
@@ -233,7 +233,7 @@ def source_outside(layout, params):
                 f"        {swrite(5 + j)} = gain * aj * e1\n"
                 f"        {swrite(10 + j)} = gain * bj * e2\n")
     src += "    for i in range(n):\n" + loop_params
-    src += (f"        e1 = {swrite(13)}\n        e2 = {swrite(14)}\n"
+    src += (f"        e1 = {swrite(0)}\n        e2 = {swrite(1)}\n"
             "        f1 = nftsm_reaching_law(e1, alpha, beta, p, q, g, h)\n"
             "        f2 = nftsm_reaching_law(e2, alpha, beta, p, q, g, h)\n"
             f"        tau1, tau2 = torque_for_acceleration(f1 - {swrite(3)}, f2 - {swrite(4)}, R, r, m, I)\n"
@@ -262,8 +262,8 @@ def build(math_mode, layout="2d", noalias=False, params="const", rbf_mode="unrol
     pvals = psig
     if layout == "1d":
         sl = ", ".join([f"s{k}[c * B:(c + 1) * B]" for k in range(NSTATE)]
-                       + [f"d{k}[c * B:(c + 1) * B]" for k in range(NSTATE)])
-        dsig = ", ".join([f"s{k}" for k in range(NSTATE)] + [f"d{k}" for k in range(NSTATE)])
+                       + [f"o{k}[c * B:(c + 1) * B]" for k in range(NSTATE)])
+        dsig = ", ".join([f"s{k}" for k in range(NSTATE)] + [f"o{k}" for k in range(NSTATE)])
     elif layout == "2d":
         sl, dsig = "S[c], Rt[c]", "S, Rt"  # S: (chunks, 15, B)
     else:
@@ -339,14 +339,17 @@ VARIANTS = [
     ("(e) 1d + noalias, contract", {"layout": "1d", "noalias": True, "fastmath": ("contract",)}),
     ("(e) 1d + noalias, nsz arcp", {"layout": "1d", "noalias": True, "fastmath": ("nsz", "arcp")}),
 ] + [(f"(f) 1d + noalias, B = {b}", {"layout": "1d", "noalias": True, "chunk": b})
-     for b in (8, 64, 512)]
+     for b in (8, 64, 512)] + [
+    (f"(f) flat, B = {b} constant", {"layout": "flat", "chunk": b}) for b in (8, 64, 512)] + [
+    ("(d) flat, node loop inside", {"layout": "flat", "rbf": "loop"}),
+]
 
 
 def run(repeats=100, only=None, maths=("libm", "fast")):
     rows = []
     reference = {}
     for name, variant in VARIANTS:
-        if only and only not in name:
+        if only and not any(o in name for o in only.split(",")):
             continue
         for math_mode in maths:
             v = dict(variant)
