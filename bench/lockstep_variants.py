@@ -41,6 +41,13 @@ Variant axes (see ``VARIANTS``):
     come after it (local accumulation then writes).
 ``fastmath``
     numba ``fastmath`` flag set for the lane function (``()`` for none).
+``wrap``
+    ``package``: :func:`~nftsm.dynamics.robot.wrap_angle` as it is (its ``%`` becomes a
+    ``frem`` that LLVM scalarises into ``fmod`` calls in the vector body); ``floor``: the probe's
+    :func:`wrap_angle_floor`, to measure what that costs.
+``--force-width N``
+    passes LLVM ``-force-vector-width=N`` (process-wide): 8 gives ``<8 x double>``/zmm code on
+    AVX-512, where LLVM's cost model picks 4 by default.
 
 Time: ``time.process_time``, minimum over repeats, of a compiled driver that runs the lane
 function over 2048 robots in chunks of ``B`` (so small chunks pay their per-chunk cost), per
@@ -96,7 +103,17 @@ def _rebound(dispatcher, overrides):
     return njit(inline="always", error_model="numpy")(copy)
 
 
-def package_functions(math_mode: str) -> dict:
+@njit(inline="always", error_model="numpy")
+def wrap_angle_floor(angle):
+    """Probe only: ``wrap_angle`` with ``floor`` instead of ``%`` (vectorises; ``%`` becomes a
+    ``frem`` that LLVM scalarises into ``fmod`` calls, evaluated for every lane once the branch
+    is if-converted). Same result in range; out of range it may differ in the last bit."""
+    if -math.pi <= angle < math.pi:
+        return angle
+    return angle - 2.0 * math.pi * math.floor((angle + math.pi) / (2.0 * math.pi))
+
+
+def package_functions(math_mode: str, wrap: str = "package") -> dict:
     """The package's scalar functions, bound to libm or to nftsm.kernel.fastmath."""
     if math_mode == "libm":
         mathmod = math
@@ -106,7 +123,7 @@ def package_functions(math_mode: str) -> dict:
         mathmod.__dict__.update({k: getattr(math, k) for k in dir(math) if not k.startswith("__")})
         mathmod.sin, mathmod.cos, mathmod.exp = F.sin, F.cos, F.exp
         spow = F.sig_power
-    wrap = _rebound(robot.wrap_angle, {"math": mathmod})
+    wrap = _rebound(robot.wrap_angle, {"math": mathmod}) if wrap == "package" else wrap_angle_floor
     o = {"math": mathmod}
     return {
         "pose_error": _rebound(robot.pose_error, {**o, "wrap_angle": wrap}),
@@ -245,13 +262,13 @@ def source_outside(layout, params):
 
 
 def build(math_mode, layout="2d", noalias=False, params="const", rbf_mode="unrolled",
-          write="direct", fastmath=(), chunk=2048):
+          write="direct", fastmath=(), chunk=2048, wrap="package"):
     """Compile a lane function and a driver over TOTAL robots in chunks of ``chunk``."""
     if rbf_mode == "outside":
         src = source_outside(layout, params)
     else:
         src = source(layout, params, rbf_mode, write)
-    scope = {"math": math, "B": chunk, **package_functions(math_mode)}
+    scope = {"math": math, "B": chunk, **package_functions(math_mode, wrap)}
     exec(compile(src, f"<lanes {math_mode} {layout} {params} {rbf_mode}>", "exec"), scope)
     options = {"error_model": "numpy", "cache": False, "fastmath": set(fastmath) or False}
     if noalias:
@@ -342,7 +359,12 @@ VARIANTS = [
      for b in (8, 64, 512)] + [
     (f"(f) flat, B = {b} constant", {"layout": "flat", "chunk": b}) for b in (8, 64, 512)] + [
     ("(d) flat, node loop inside", {"layout": "flat", "rbf": "loop"}),
-]
+] + [
+    ("2d + noalias, wrap_angle by floor", {"noalias": True, "wrap": "floor"}),
+    ("(e) 2d + noalias, wrap by floor, contract", {"noalias": True, "wrap": "floor", "fastmath": ("contract",)}),
+] + [(f"(f) 2d + noalias, B = {b}", {"noalias": True, "chunk": b}) for b in (8, 64, 512)] + [
+    (f"(f) flat + noalias, B = {b} constant", {"layout": "flat", "noalias": True, "chunk": b})
+    for b in (8, 64, 512, 2048)]
 
 
 def run(repeats=100, only=None, maths=("libm", "fast")):
@@ -377,5 +399,9 @@ def _argument(flag, default, kind=int):
 
 
 if __name__ == "__main__":
+    if "--force-width" in sys.argv:  # LLVM's -force-vector-width, for every loop compiled after
+        import llvmlite.binding as llvm
+
+        llvm.set_option("", f"-force-vector-width={_argument('--force-width', 4)}")
     result = run(_argument("--repeats", 100), _argument("--only", None, str))
     print(json.dumps(result, indent=2))
