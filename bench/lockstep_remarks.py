@@ -20,9 +20,8 @@ llvm.set_option("", "-pass-remarks-missed=loop-vectorize")
 llvm.set_option("", "-pass-remarks-analysis=loop-vectorize")
 
 sys.path.insert(0, os.path.dirname(__file__))
-import numpy as np  # noqa: E402
-
 import lockstep_variants as L  # noqa: E402
+import numpy as np  # noqa: E402
 
 only = sys.argv[sys.argv.index("--only") + 1] if "--only" in sys.argv else None
 for name, variant in L.VARIANTS:

@@ -68,7 +68,8 @@ import numpy as np
 from numba import njit
 from numba.core.compiler import Compiler
 
-from nftsm.control import kinematic, nftsm as nftsm_law, rbf
+from nftsm.control import kinematic, rbf
+from nftsm.control import nftsm as nftsm_law
 from nftsm.dynamics import powers, robot
 from nftsm.kernel import fastmath as F
 from nftsm.studies.bench import machine
@@ -209,12 +210,12 @@ def source(layout, params, rbf_mode, write):
                    "        for j in range(5):\n"
                    f"            aj = rbf_activation(e1, {cen}, width, GAUSSIAN)\n"
                    f"            bj = rbf_activation(e2, {cen}, width, GAUSSIAN)\n"
-                   + (f"            d1 += S[5 + j, i] * aj\n            d2 += S[10 + j, i] * bj\n"
-                      f"            Rt[5 + j, i] = gain * aj * e1\n"
-                      f"            Rt[10 + j, i] = gain * bj * e2\n" if layout == "2d" else
-                      f"            d1 += S[(5 + j) * B + i] * aj\n            d2 += S[(10 + j) * B + i] * bj\n"
-                      f"            Rt[(5 + j) * B + i] = gain * aj * e1\n"
-                      f"            Rt[(10 + j) * B + i] = gain * bj * e2\n"))
+                   + ("            d1 += S[5 + j, i] * aj\n            d2 += S[10 + j, i] * bj\n"
+                      "            Rt[5 + j, i] = gain * aj * e1\n"
+                      "            Rt[10 + j, i] = gain * bj * e2\n" if layout == "2d" else
+                      "            d1 += S[(5 + j) * B + i] * aj\n            d2 += S[(10 + j) * B + i] * bj\n"
+                      "            Rt[(5 + j) * B + i] = gain * aj * e1\n"
+                      "            Rt[(10 + j) * B + i] = gain * bj * e2\n"))
         body = BODY.format(pre=loop_params, rbf=rbf_src, **names)
         loop = "    for i in range(n):\n" + body
         loop += "".join(f"        {swrite(k)} = {e}\n" for k, e in enumerate(rates[:5]))

@@ -39,7 +39,11 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+from llvmlite import ir
 from numba import cfunc, float64, types
+from numba.core import cgutils
+from numba.core.types import FunctionType
+from numba.extending import intrinsic
 from pydantic import BaseModel
 
 from nftsm.control.settings import NoSettings
@@ -51,6 +55,32 @@ SPEED_LOOP_SIGNATURE = float64(
 """numba signature of a compiled speed-loop law: ``(t, e1, e2, state, settings, state_rate, out) -> event``."""
 
 ENTRY_POINT_GROUP = "nftsm.laws"
+
+SPEED_LOOP_TYPE = FunctionType(SPEED_LOOP_SIGNATURE)
+"""numba type of a speed-loop law passed to the kernel (it depends on the signature only)."""
+
+
+@intrinsic
+def law_at(typingctx, address):
+    """The speed-loop law whose C callback is at ``address`` (an int64), as a first-class function.
+
+    Compiled code called from Python takes the law as this address: numba converts an integer
+    argument at no cost, while a ``cfunc`` object argument costs microseconds of typing and
+    unboxing at every call (measured in ``docs/performance.md``). The caller keeps the ``cfunc``
+    (:meth:`Law.function_pointer`) alive while the address is in use.
+    """
+    if not isinstance(address, types.Integer):
+        return None
+
+    def codegen(context, builder, signature, args):
+        function = cgutils.create_struct_proxy(SPEED_LOOP_TYPE)(context, builder)
+        void_pointer = context.get_value_type(types.voidptr)
+        function.c_addr = builder.inttoptr(args[0], void_pointer)
+        function.py_addr = ir.Constant(void_pointer, None)
+        function.jit_addr = ir.Constant(void_pointer, None)  # null: called through c_addr, the C ABI
+        return function._getvalue()
+
+    return SPEED_LOOP_TYPE(address), codegen
 
 
 def lower_numeric_fields(settings: BaseModel) -> list[float]:

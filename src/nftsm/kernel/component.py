@@ -25,6 +25,7 @@ from __future__ import annotations
 import math
 
 from nftsm.control.kinematic import kinematic_lyapunov
+from nftsm.control.registry import law_at
 from nftsm.kernel import layout as L
 from nftsm.kernel.closed_loop import closed_loop_rate_given, disturbance_at, reference_at, sample_control
 from nftsm.kernel.jit import compiled
@@ -250,3 +251,19 @@ def plant_integrate(law, t0, first_step, steps, state, params, u1, u2, stages, s
             if not (math.isfinite(value) and abs(value) <= bound):
                 return k + 1
     return steps
+
+
+@compiled
+def controller_step_at(law_address, t, x, y, theta, v, w, params, work, queue, output):
+    """:func:`controller_step` with the law given by the address of its C callback.
+
+    For callers in Python (:class:`nftsm.Controller`): an integer argument costs nothing to pass,
+    a ``cfunc`` object microseconds (:func:`nftsm.control.registry.law_at`).
+    """
+    return controller_step(law_at(law_address), t, x, y, theta, v, w, params, work, queue, output)
+
+
+@compiled
+def plant_integrate_at(law_address, t0, first_step, steps, state, params, u1, u2, stages, scratch):
+    """:func:`plant_integrate` with the law given by the address of its C callback (for :class:`nftsm.Plant`)."""
+    return plant_integrate(law_at(law_address), t0, first_step, steps, state, params, u1, u2, stages, scratch)
