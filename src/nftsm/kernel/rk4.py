@@ -14,6 +14,7 @@ import math
 import numpy as np
 from numba import njit, prange
 
+from nftsm.control.registry import law_at
 from nftsm.kernel import layout as L
 from nftsm.kernel.closed_loop import (
     closed_loop_rate,
@@ -223,14 +224,17 @@ def rk4_robots(law, params, states0, n_steps, traces, weight_traces, statuses, f
 
 
 @compiled_allocating
-def continuous_rate(law, t, state, params, signals):
+def continuous_rate(law_address, t, state, params, signals):
     """Closed-loop derivative under continuous control, as a new array (for ``solve_ivp``).
 
-    ``signals`` (a buffer of :data:`nftsm.kernel.layout.SIGNAL_BUFFER`) is written too, so the caller
-    can see the law's ``event`` flag.
+    ``law_address`` is the address of the law's C callback (``Law.function_pointer().address``):
+    this is called from Python at every evaluation, where an integer costs nothing to pass and
+    a ``cfunc`` object microseconds (:func:`nftsm.control.registry.law_at`). ``signals`` (a
+    buffer of :data:`nftsm.kernel.layout.SIGNAL_BUFFER`) is written too, so the caller can see
+    the law's ``event`` flag.
     """
     rate = np.empty(state.shape[0])
-    closed_loop_rate(law, t, state, params, False, 0.0, 0.0, rate, signals)
+    closed_loop_rate(law_at(law_address), t, state, params, False, 0.0, 0.0, rate, signals)
     return rate
 
 

@@ -73,7 +73,7 @@ def closed_loop_system(scenario: Scenario | str):
     law = scenario.controller.law.function_pointer()
 
     def update(t, x, u, _params):
-        return continuous_rate(law, t, np.ascontiguousarray(x, dtype=float), params, signals)
+        return continuous_rate(law.address, t, np.ascontiguousarray(x, dtype=float), params, signals)
 
     names = state_names(scenario)
     system = control.nlsys(update, None, states=names, inputs=0, outputs=names, name=f"{scenario.name}_closed_loop")

@@ -114,7 +114,7 @@ def _solve_ivp(scenario, params, state0, trace, weight_trace):
     law = scenario.controller.law.function_pointer()
 
     def rate(t, y):
-        value = continuous_rate(law, t, y, params, signals)
+        value = continuous_rate(law.address, t, y, params, signals)
         if signals[L.S_EVENT] != 0.0:
             raise_for_status(STATUS_SINGULAR, t, y, scenario)
         return value

@@ -76,7 +76,7 @@ def single_run(repeat: int = 5, peers: bool = True) -> dict:
     duration = scenario.simulation.duration
 
     def ivp():
-        return solve_ivp(lambda t, y: continuous_rate(law, t, y, params, signals), (0.0, duration), state0,
+        return solve_ivp(lambda t, y: continuous_rate(law.address, t, y, params, signals), (0.0, duration), state0,
                          method="RK45", rtol=1e-6, atol=1e-9)
 
     solution = ivp()
@@ -91,7 +91,7 @@ def single_run(repeat: int = 5, peers: bool = True) -> dict:
         return out
 
     def update(t, x, u, p):
-        return continuous_rate(law, t, x, params, signals)
+        return continuous_rate(law.address, t, x, params, signals)
 
     system = control.nlsys(update, None, states=state0.size, inputs=0, outputs=state0.size, name="nftsm_closed_loop")
     times = np.linspace(0.0, duration, 201)
