@@ -415,6 +415,21 @@ CASES += [
 ]
 
 
+def _fail_in_chunk(monkeypatch, chunk: int) -> None:
+    """A fault: the disk fills while a streamed run writes its ``chunk``-th chunk."""
+    import nftsm.simulation.single
+
+    real = nftsm.simulation.single.rk4_span
+    calls = []
+
+    def span(*args):
+        calls.append(1)
+        if len(calls) == chunk:
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+        return real(*args)
+    monkeypatch.setattr(nftsm.simulation.single, "rk4_span", span)
+
+
 def _refuse_atomic(monkeypatch, code: int) -> None:
     import nftsm.result
 
@@ -463,6 +478,23 @@ CASES += [
          ("GiB", "budget", "shorter simulation.duration"), None, nothing("out")),
     Case("size", "memory-budget-env", (*RUN, "paper-sine", "--set", "simulation.duration=2", "--out", "{d}/out"), 2,
          ("memory", "NFTSM_MEMORY_BUDGET_GIB"), None, nothing("out"), env={"NFTSM_MEMORY_BUDGET_GIB": "0.0001"}),
+    Case("size", "memory-budget-names-stream", (*RUN, "paper-sine", "--set", "simulation.duration=2", "--out", "{d}/out"), 2,
+         ("memory", "nftsm run ... --stream", "simulate_to_folder"), None, nothing("out"), env={"NFTSM_MEMORY_BUDGET_GIB": "0.001"}),
+    Case("size", "stream-over-memory-budget-writes-whole-run", (*RUN, "paper-sine", "--set", "simulation.duration=2", "--out", "{d}/out",
+                                                              "--stream"), 0, ("wrote",), None, whole_run("out"),
+         env={"NFTSM_MEMORY_BUDGET_GIB": "0.001"}),
+    Case("size", "stream-rerun-without-overwrite", (*RUN, "paper-sine", *SHORT, "--out", "{d}/run", "--stream"), 2,
+         ("already holds a run", "--overwrite"), with_run(), untouched("run")),
+    Case("size", "stream-rerun-with-overwrite", (*RUN, "paper-sine", "--set", "simulation.duration=0.1", "--out", "{d}/run", "--stream",
+                                                 "--overwrite"), 0, ("wrote",), with_run(), whole_run("run")),
+    Case("size", "stream-disk-full-mid-run-keeps-old-run", (*RUN, "paper-sine", "--set", "simulation.duration=2", "--out", "{d}/run",
+                                                            "--stream", "--overwrite"), 2, ("run/timeseries.csv", "disk is full"),
+         with_run(), untouched("run"), env={"NFTSM_MEMORY_BUDGET_GIB": "0.001"}, fault=lambda mp: _fail_in_chunk(mp, 3)),
+    Case("size", "stream-needs-rk4", (*RUN, "paper-sine", *SHORT, "--set", 'simulation.method="solve_ivp"', "--out", "{d}/out", "--stream"),
+         2, ("streamed run", "rk4"), None, nothing("out")),
+    Case("size", "stream-metric-columns-over-budget", (*RUN, "paper-sine", "--set", "simulation.duration=2", "--out", "{d}/out",
+                                                       "--stream"), 2, ("metrics", "NFTSM_MEMORY_BUDGET_GIB"), None, nothing("out"),
+         env={"NFTSM_MEMORY_BUDGET_GIB": "0.00001"}),
     Case("size", "disk-budget-env", (*RUN, "paper-sine", "--set", "simulation.duration=2", "--out", "{d}/out"), 2,
          ("timeseries.csv", "disk budget", "NFTSM_DISK_BUDGET_GIB"), None, nothing("out"), env={"NFTSM_DISK_BUDGET_GIB": "0.0001"}),
     Case("size", "budget-env-not-a-number", (*RUN, "paper-sine", *SHORT, "--out", "{d}/out"), 2, ("NFTSM_DISK_BUDGET_GIB", "number"), None,

@@ -4,8 +4,11 @@ A run holds its trace (one row per output time, :data:`~nftsm.kernel.layout.N_SI
 plus ``2 * estimator.nodes`` RBF weights, 8 bytes each) twice at its peak (the kernel's trace and
 the Result's columns), and ``nftsm run`` writes about 24 bytes per value of CSV. Before a run
 allocates, these estimates are compared with the budgets below; over budget the run is refused
-with the estimate and the way out (a shorter ``simulation.duration`` or a larger
-``simulation.dt``). The CSV is written in chunks, never built in memory.
+with the estimate and the way out (for one RK4 run, streaming it to disk with ``nftsm run
+--stream``; a shorter ``simulation.duration`` or a larger ``simulation.dt``). The CSV is
+written in chunks, never built in memory. A streamed run
+(:func:`nftsm.simulation.single.simulate_to_folder`) holds one chunk of rows and the eight
+columns its metrics read.
 
 Budgets (environment variables, in GiB, read at each check):
 
@@ -79,15 +82,24 @@ def _way_out(scenario, factor: float) -> str:
             f"or raise the budget with {{}}")
 
 
+STREAM_WAY_OUT = ("stream it to disk in chunks with nftsm run ... --stream "
+                  "(nftsm.simulation.single.simulate_to_folder in Python), or ")
+
+
 def check_memory(scenario, runs: int = 1, copies: int = 2) -> int:
-    """The estimated peak bytes of ``runs`` traces of ``scenario``; :class:`BudgetError` over the budget."""
+    """The estimated peak bytes of ``runs`` traces of ``scenario``; :class:`BudgetError` over the budget.
+
+    The message of a single run names the streamed path (``nftsm run --stream``) as a way out.
+    """
     estimate = output_rows(scenario) * output_columns(scenario) * BYTES_PER_VALUE * runs * copies
     budget = memory_budget()
     if estimate > budget:
         what = "a run" if runs == 1 else f"a batch of {runs} runs"
+        stream = STREAM_WAY_OUT if runs == 1 and scenario.robot.plant != "mujoco" and scenario.simulation.method == "rk4" else ""
         raise BudgetError(
             f"{what} of {output_rows(scenario) - 1} steps x {output_columns(scenario)} signals needs about {_gib(estimate)} "
-            f"of memory; the budget is {_gib(budget)}: " + _way_out(scenario, estimate / budget).format("NFTSM_MEMORY_BUDGET_GIB")
+            f"of memory; the budget is {_gib(budget)}: " + stream
+            + _way_out(scenario, estimate / budget).format("NFTSM_MEMORY_BUDGET_GIB")
         )
     return estimate
 

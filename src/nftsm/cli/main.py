@@ -63,24 +63,31 @@ def paper(out: Path, formats: str, with_animation: bool) -> None:
 @click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE", help="Override a scenario field by dotted key; repeatable.")
 @click.option("--out", "out", type=click.Path(file_okay=False, path_type=Path), required=True, help="Output folder.")
 @click.option("--overwrite", is_flag=True, help="Replace the run already in --out.")
-def run(scenario: str, overrides: tuple[str, ...], out: Path, overwrite: bool) -> None:
+@click.option("--stream", is_flag=True,
+              help="Integrate in chunks and append them to timeseries.csv instead of holding the run (for runs over the memory budget).")
+def run(scenario: str, overrides: tuple[str, ...], out: Path, overwrite: bool, stream: bool) -> None:
     """Simulate SCENARIO (a shipped name or a TOML path) and write its time series and metrics.
 
     The folder is written whole or not at all (beside its place, then swapped in) and ends with
-    manifest.json; a folder holding a run is replaced only with --overwrite.
+    manifest.json; a folder holding a run is replaced only with --overwrite. With --stream the
+    run is integrated in chunks appended to timeseries.csv (the same files, bit for bit), so
+    only one chunk and the metrics' columns are held.
     """
     from nftsm.budget import check_disk
     from nftsm.folders import check_run_target
     from nftsm.metrics import summary_metrics
     from nftsm.scenario.schema import load_scenario
-    from nftsm.simulation.single import simulate
+    from nftsm.simulation.single import simulate, simulate_to_folder
 
     resolved = run_user_code(load_scenario, scenario, list(overrides))
     check_run_target(out, overwrite)  # before the work, and again under the lock when writing
     check_disk(resolved, out)
-    result = simulate(resolved)
-    metrics = summary_metrics(result)
-    result.save(out, overwrite=overwrite, extra={"metrics.json": json.dumps(metrics, indent=2, allow_nan=True) + "\n"})
+    if stream:
+        metrics = simulate_to_folder(resolved, out, overwrite=overwrite)
+    else:
+        result = simulate(resolved)
+        metrics = summary_metrics(result)
+        result.save(out, overwrite=overwrite, extra={"metrics.json": json.dumps(metrics, indent=2, allow_nan=True) + "\n"})
     click.echo(
         f"{resolved.name}: settle e1 {metrics['settle_e1']:.4g} s, e2 {metrics['settle_e2']:.4g} s; "
         f"max |tau| {metrics['max_abs_tau']:.4g} N m; IAE x_e {metrics['iae_x_e']:.4g}; wrote {out}"

@@ -92,6 +92,30 @@ def rk4_trajectory(law, params, state0, n_steps, trace, weight_trace):
     return status, step, state
 
 
+@compiled_allocating
+def rk4_span(law, params, state, first, count, n_steps, held, trace, weight_trace, work):
+    """:func:`_integrate_span` from Python: one span of a run streamed in chunks.
+
+    ``state`` and ``held`` (the held input ``u1, u2``, shape ``(2,)``) are advanced in place;
+    ``work`` is the tuple ``(stages, signals, controller_rate, queue, memory)`` of
+    :func:`span_work`, kept from span to span. Returns ``(status, step)``.
+    """
+    stages, signals, controller_rate, queue, memory = work
+    status, step, u1, u2 = _integrate_span(law, params, state, first, count, n_steps, held[0], held[1], trace, weight_trace,
+                                           stages, signals, controller_rate, queue, memory)
+    held[0] = u1
+    held[1] = u2
+    return status, step
+
+
+def span_work(params, state0) -> tuple:
+    """Fresh work arrays of a run for :func:`rk4_span`, as :func:`rk4_trajectory` allocates them."""
+    n = state0.shape[0]
+    dim = L.PLANT_DIM_FULL if params[L.P_PLANT_KIND] == L.PLANT_FULL else L.PLANT_DIM_REDUCED
+    return (np.empty((5, n)), np.zeros((2, L.SIGNAL_BUFFER)), np.zeros(n - dim),
+            np.zeros((int(params[L.P_DELAY_SAMPLES]) + 1, 2)), np.zeros(MEMORY))
+
+
 @compiled
 def _integrate(law, params, state, n_steps, trace, weight_trace, stages, signals, controller_rate, queue, memory):
     """The loop of :func:`rk4_trajectory` on caller-owned work arrays (no allocation).
@@ -106,6 +130,28 @@ def _integrate(law, params, state, n_steps, trace, weight_trace, stages, signals
     :func:`~nftsm.kernel.component.controller_sample` and
     :func:`~nftsm.kernel.component.controller_advance` every ``SAMPLE_EVERY`` steps, and
     :func:`~nftsm.kernel.component.plant_advance` (one RK4 step, input held) every step.
+    It is :func:`_integrate_span` of the whole grid in one span.
+    """
+    status, step, u1, u2 = _integrate_span(law, params, state, 0, n_steps + 1, n_steps, 0.0, 0.0, trace, weight_trace,
+                                           stages, signals, controller_rate, queue, memory)
+    return status, step
+
+
+@compiled
+def _integrate_span(law, params, state, first, count, n_steps, u1, u2, trace, weight_trace, stages, signals,
+                    controller_rate, queue, memory):
+    """Grid steps ``first .. first + count - 1`` of a run of ``n_steps`` steps, resumable.
+
+    Records the grid times ``first .. first + count - 1`` into rows ``0 .. count - 1`` of
+    ``trace`` and ``weight_trace`` and advances ``state`` past each of them (not past
+    ``n_steps``, the run's last time), at the times ``step * dt`` of one whole run. A run split
+    into spans, each starting where the last ended with the same ``state``, work arrays
+    (``stages``, ``signals``, ``controller_rate``, ``queue``, ``memory``) and held input
+    ``(u1, u2)`` (returned), is bit-identical to one span of the whole grid: the reference and
+    the disturbance at ``first * dt`` are recomputed (pure functions of time), and the
+    sensor-noise generator is seeded only at ``first == 0`` (nothing else may draw from numba's
+    generator on this thread between spans). Returns ``(status, step, u1, u2)``, ``step`` the
+    grid index of the last state handled (the bad one when ``status != 0``).
     """
     dt = params[L.P_DT]
     sampled = params[L.P_CONTROL_SAMPLED] != 0.0
@@ -121,14 +167,15 @@ def _integrate(law, params, state, n_steps, trace, weight_trace, stages, signals
     k4 = stages[4]
     record = signals[0]
     scratch = signals[1]
-    start_sensor_noise(params)
-    u1 = 0.0
-    u2 = 0.0
+    if first == 0:
+        start_sensor_noise(params)
     half = 0.5 * dt
     sixth = dt / 6.0
-    reference = reference_at(0.0, params)
-    tau_d = disturbance_at(0.0, params)
-    for step in range(n_steps + 1):
+    reference = reference_at(first * dt, params)
+    tau_d = disturbance_at(first * dt, params)
+    last = min(first + count, n_steps + 1) - 1
+    for step in range(first, last + 1):
+        row = step - first
         t = step * dt  # ``reference`` and ``tau_d`` are those of t (the previous step's end)
         if sampled:
             x, y, theta, v, w = measure(state, params)
@@ -137,18 +184,18 @@ def _integrate(law, params, state, n_steps, trace, weight_trace, stages, signals
                     law, t, reference, x, y, theta, v, w, params, state[dim:], controller_rate, scratch, queue, memory
                 )
                 if event != 0.0:
-                    return STATUS_SINGULAR, step
+                    return STATUS_SINGULAR, step, u1, u2
             record_sampled(law, t, reference, tau_d, x, y, theta, v, w, state[dim:], params, k1[dim:], record, u1, u2,
                            memory[M_COMMAND1], memory[M_COMMAND2])
         else:
             closed_loop_rate_given(law, t, reference, tau_d, state, params, False, 0.0, 0.0, k1, record)
             if record[L.S_EVENT] != 0.0:
-                return STATUS_SINGULAR, step
+                return STATUS_SINGULAR, step, u1, u2
             record_disturbance(tau_d, state[2], params, record)
         for i in range(L.N_SIGNALS):
-            trace[step, i] = record[i]
+            trace[row, i] = record[i]
         for i in range(2 * nodes):
-            weight_trace[step, i] = state[dim + i]
+            weight_trace[row, i] = state[dim + i]
         if step == n_steps:
             break
         if sampled:  # the controller's state after its sample, then the plant with the input held
@@ -159,7 +206,7 @@ def _integrate(law, params, state, n_steps, trace, weight_trace, stages, signals
             reference = reference_at(t_next, params)
             status = state_status(state, bound)
             if status != 0:
-                return status, step + 1
+                return status, step + 1, u1, u2
             continue
         reference_half = reference_at(t + half, params)
         tau_d_half = disturbance_at(t + half, params)
@@ -179,13 +226,13 @@ def _integrate(law, params, state, n_steps, trace, weight_trace, stages, signals
         closed_loop_rate_given(law, t_next, reference, tau_d, stage, params, False, u1, u2, k4, scratch)
         event += scratch[L.S_EVENT]
         if event != 0.0:
-            return STATUS_SINGULAR, step
+            return STATUS_SINGULAR, step, u1, u2
         for i in range(n):
             state[i] += sixth * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
         status = state_status(state, bound)
         if status != 0:
-            return status, step + 1
-    return 0, n_steps
+            return status, step + 1, u1, u2
+    return 0, last, u1, u2
 
 
 @njit(cache=True, parallel=True)

@@ -28,13 +28,15 @@ from nftsm.kernel.rk4 import (
     STATUS_SINGULAR,
     continuous_rate,
     record_states,
+    rk4_span,
     rk4_trajectory,
+    span_work,
     state_status,
 )
 from nftsm.result import Result, package_versions, result_from_trace
 from nftsm.scenario.schema import Scenario, load_scenario
 
-__all__ = ["raise_for_status", "simulate", "state_names"]
+__all__ = ["raise_for_status", "simulate", "simulate_to_folder", "state_names"]
 
 PLANT_SIMULATORS = {"mujoco": "nftsm.simulation.mujoco:simulate_mujoco"}
 """Plants simulated outside the RK4 kernel: ``robot.plant`` -> ``"module:function"`` of a
@@ -76,6 +78,7 @@ def simulate(scenario: Scenario | str, overrides: dict | list[str] | None = None
         The scenario does not validate (it is validated again here, whatever built it).
     BudgetError
         The run's trace would exceed the memory budget (:mod:`nftsm.budget`); nothing is allocated.
+        :func:`simulate_to_folder` streams such a run to disk instead.
     """
     if not isinstance(scenario, Scenario) or overrides:
         scenario = load_scenario(scenario, overrides)
@@ -140,3 +143,160 @@ def _solve_ivp(scenario, params, state0, trace, weight_trace):
     events = np.flatnonzero(trace[:, L.S_EVENT])
     if events.size:
         raise_for_status(STATUS_SINGULAR, float(times[events[0]]), solution.y[:, events[0]], scenario)
+
+
+STREAM_CHUNK_ROWS = 50_000
+"""Most rows a streamed run holds at once (:func:`simulate_to_folder`)."""
+STREAM_BYTES_PER_VALUE = 80
+"""Bytes per value a chunk takes at its peak: its trace, the stacked block and its CSV text."""
+METRIC_SIGNALS = ("t", "x_e", "y_e", "theta_e", "e1", "e2", "tau1", "tau2")
+"""The columns :func:`nftsm.metrics.summary_metrics` reads: all a streamed run keeps whole."""
+
+
+def stream_chunk_rows(scenario: Scenario) -> int:
+    """Rows per chunk of a streamed run: :data:`STREAM_CHUNK_ROWS`, fewer if a chunk would take
+    more than a quarter of the memory budget (at least 100)."""
+    from nftsm.budget import memory_budget, output_columns, output_rows
+
+    fitting = int(memory_budget() / 4 / (output_columns(scenario) * STREAM_BYTES_PER_VALUE))
+    return max(1, min(output_rows(scenario), STREAM_CHUNK_ROWS, max(100, fitting)))
+
+
+class _Unwrap:
+    """:func:`numpy.unwrap` of a series given in consecutive chunks, bit-identical to one call."""
+
+    def __init__(self):
+        self.last = None
+        self.total = None
+
+    def __call__(self, q: np.ndarray) -> np.ndarray:
+        x = q if self.last is None else np.concatenate(([self.last], q))
+        dd = np.diff(x)
+        ddmod = np.mod(dd + np.pi, 2 * np.pi) - np.pi
+        np.copyto(ddmod, np.pi, where=(ddmod == -np.pi) & (dd > 0))
+        correction = ddmod - dd
+        np.copyto(correction, 0, where=abs(dd) < np.pi)
+        total = np.cumsum(correction) if self.total is None else np.cumsum(np.concatenate(([self.total], correction)))[1:]
+        up = np.array(q, copy=True)
+        if self.last is None:
+            up[1:] = q[1:] + total
+        else:
+            up[:] = q + total
+        if q.size:
+            self.last = q[-1]
+        if total.size:
+            self.total = total[-1]
+        return up
+
+
+def simulate_to_folder(scenario: Scenario | str, out, overwrite: bool = False, overrides: dict | list[str] | None = None,
+                       chunk_rows: int | None = None) -> dict[str, float]:
+    """Simulate one scenario streamed to the run folder ``out``, for runs too long to hold.
+
+    The RK4 kernel integrates ``chunk_rows`` grid times at a time (:func:`stream_chunk_rows` by
+    default), resumed between chunks with its state, work arrays and held input
+    (:func:`nftsm.kernel.rk4.rk4_span`), and each chunk's rows are appended to ``timeseries.csv``.
+    The folder holds what :meth:`Result.save` and ``nftsm run`` write (``timeseries.csv``
+    byte-identical to that of :func:`simulate`'s Result, ``metrics.json`` equal; the
+    provenance adds ``stream``), whole or absent (:func:`nftsm.folders.staged_folder`). Only the
+    columns the metrics read (:data:`METRIC_SIGNALS`) are kept whole, so the memory is about
+    ``8 x 8`` bytes per row plus one chunk, against ``2 x 8 x`` all columns for :func:`simulate`.
+
+    Parameters
+    ----------
+    scenario : Scenario or str
+        As for :func:`simulate`; ``simulation.method = "rk4"`` and the analytic plant.
+    out : str or Path
+        The run folder.
+    overwrite : bool
+        Replace a run already in ``out``.
+    overrides : dict or list of str, optional
+        Dotted-key overrides applied first.
+    chunk_rows : int, optional
+        Rows per chunk.
+
+    Returns
+    -------
+    dict
+        :func:`nftsm.metrics.summary_metrics` of the run (also written as ``metrics.json``).
+
+    Raises
+    ------
+    ScenarioError
+        The scenario does not validate, or is not simulated by the RK4 kernel.
+    BudgetError
+        The metric columns exceed the memory budget, or the CSV the disk budget.
+    SimulationDiverged
+        As for :func:`simulate`; nothing is written.
+    ResultFolderError
+        As for :meth:`Result.save`.
+    """
+    import json
+    from pathlib import Path
+
+    from nftsm.budget import BYTES_PER_VALUE, check_disk, memory_budget, output_rows
+    from nftsm.errors import BudgetError, ScenarioError
+    from nftsm.folders import check_run_target, staged_folder
+    from nftsm.metrics import summary_metrics
+    from nftsm.result import _write_named, expected_columns
+
+    scenario = load_scenario(scenario, overrides) if (not isinstance(scenario, Scenario) or overrides) else load_scenario(scenario)
+    sim = scenario.simulation
+    if scenario.robot.plant in PLANT_SIMULATORS or sim.method != "rk4":
+        raise ScenarioError(
+            f"a streamed run needs simulation.method = \"rk4\" and an analytic robot.plant; got method {sim.method!r}, "
+            f"plant {scenario.robot.plant!r}: run it without streaming"
+        )
+    rows = output_rows(scenario)
+    kept = rows * len(METRIC_SIGNALS) * BYTES_PER_VALUE
+    if kept > memory_budget():
+        raise BudgetError(
+            f"a streamed run of {rows - 1} steps keeps {len(METRIC_SIGNALS)} columns for its metrics, about "
+            f"{kept / 2**30:.3g} GiB; the memory budget is {memory_budget() / 2**30:.3g} GiB: use a shorter "
+            "simulation.duration or a larger simulation.dt, or raise the budget with NFTSM_MEMORY_BUDGET_GIB"
+        )
+    out = Path(out)
+    check_run_target(out, overwrite)
+    check_disk(scenario, out)
+    chunk = int(chunk_rows) if chunk_rows is not None else stream_chunk_rows(scenario)
+    if chunk < 1:
+        raise ValueError(f"chunk_rows must be >= 1; got {chunk_rows!r}")
+    chunk = min(chunk, rows)
+    params = build_parameters(scenario)
+    state = initial_state(scenario, params)
+    nodes = scenario.estimator.nodes
+    n_steps = sim.n_steps
+    law = scenario.controller.law.function_pointer()
+    work = span_work(params, state)
+    held = np.zeros(2)
+    trace = np.empty((chunk, L.N_SIGNALS))
+    weight_trace = np.empty((chunk, 2 * nodes))
+    index = {name: L.SIGNALS.index(name) for name in METRIC_SIGNALS}
+    kept_columns = {name: np.empty(rows) for name in METRIC_SIGNALS}
+    unwrap = _Unwrap()
+    theta_r = L.SIGNALS.index("theta_r")
+    stream = {"chunk_rows": chunk, "chunks": 0}
+
+    def csv_chunks():
+        yield ",".join(expected_columns(scenario)) + "\n"
+        for first in range(0, rows, chunk):
+            count = min(chunk, rows - first)
+            status, step = rk4_span(law, params, state, first, count, n_steps, held, trace, weight_trace, work)
+            raise_for_status(status, step * sim.dt, state, scenario)
+            block = np.column_stack((trace[:count], weight_trace[:count]))
+            block[:, theta_r] = unwrap(trace[:count, theta_r])
+            for name, i in index.items():
+                kept_columns[name][first:first + count] = block[:, i]
+            stream["chunks"] += 1
+            yield "".join(",".join(map(repr, row)) + "\n" for row in block.tolist())
+
+    started = time.perf_counter()
+    with staged_folder(out, overwrite) as stage:
+        _write_named(stage, out, "timeseries.csv", csv_chunks())
+        wall = time.perf_counter() - started
+        provenance = {"versions": package_versions(), "seed": scenario.estimator.seed, "wall_time_s": wall, "stream": stream}
+        metrics = summary_metrics(Result(signals=kept_columns, weights=np.empty((rows, 2, 0)), scenario=scenario))
+        _write_named(stage, out, "scenario.toml", [scenario.to_toml()])
+        _write_named(stage, out, "provenance.json", [json.dumps(provenance, indent=2, sort_keys=True) + "\n"])
+        _write_named(stage, out, "metrics.json", [json.dumps(metrics, indent=2, allow_nan=True) + "\n"])
+    return metrics
