@@ -430,6 +430,77 @@ def _fail_in_chunk(monkeypatch, chunk: int) -> None:
     monkeypatch.setattr(nftsm.simulation.single, "rk4_span", span)
 
 
+COMPARE = ("compare", "paper-sine", "--controllers", "nftsm,pi_smc", "--set", "simulation.duration=0.1")
+TUNE = ("tune", "paper-sine", "--params", "k1", "--trials", "2", "--conditions", "1", "--set", "simulation.duration=0.2", "--quiet")
+
+
+def with_output(name: str, args: tuple[str, ...]):
+    """Setup: an earlier output of the command ``args`` (``--out {d}/name`` appended) in ``name``, snapshot taken."""
+    def setup(d: Path) -> None:
+        result = CliRunner().invoke(main, [*args, "--out", str(d / name)])
+        assert result.exit_code == 0, result.output
+        keep(name, d)
+    return setup
+
+
+def whole_output(name: str) -> Callable[[Path], None]:
+    """The folder ``name`` lists every file (subfolders too) in its manifest, with the right sizes and digests."""
+    def check(d: Path) -> None:
+        from nftsm.folders import _digest
+
+        folder = d / name
+        listed = json.loads((folder / "manifest.json").read_text())["files"]
+        present = {p.relative_to(folder).as_posix() for p in folder.rglob("*") if p.is_file() and p.name != "manifest.json"}
+        assert set(listed) == present and any("/" in n for n in listed)
+        for entry, info in listed.items():
+            assert list(_digest(folder / entry)) == [info["bytes"], info["sha256"]], entry
+        assert not [p.name for p in d.iterdir() if p.name.endswith(".tmp") or p.name.endswith(".lock")]
+    return check
+
+
+def _fail_on_call(monkeypatch, module: str, name: str, call: int) -> None:
+    """A fault: the ``call``-th call of ``module.name`` fails with a full disk (a crash mid-write)."""
+    import importlib
+
+    target = importlib.import_module(module)
+    real = getattr(target, name)
+    calls = []
+
+    def failing(*args, **kwargs):
+        calls.append(1)
+        if len(calls) == call:
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+        return real(*args, **kwargs)
+    monkeypatch.setattr(target, name, failing)
+
+
+CASES += [
+    Case("folder", "compare-rerun-without-overwrite", (*COMPARE, "--out", "{d}/cmp"), 2,
+         ("{d}/cmp", "already holds an nftsm compare output", "--overwrite"), with_output("cmp", COMPARE), untouched("cmp")),
+    Case("folder", "compare-rerun-with-overwrite", (*COMPARE, "--out", "{d}/cmp", "--overwrite"), 0, (),
+         with_output("cmp", COMPARE), whole_output("cmp")),
+    Case("folder", "compare-crash-mid-write-keeps-old", (*COMPARE, "--out", "{d}/cmp", "--overwrite"), 2, ("disk is full",),
+         with_output("cmp", COMPARE), untouched("cmp"), fault=lambda mp: _fail_on_call(mp, "nftsm.outputs.plots", "save_figure", 2)),
+    Case("folder", "compare-crash-mid-write-leaves-nothing", (*COMPARE, "--out", "{d}/cmp"), 2, ("disk is full",),
+         None, nothing("cmp"), fault=lambda mp: _fail_on_call(mp, "nftsm.outputs.plots", "save_figure", 2)),
+    Case("folder", "compare-foreign-folder", (*COMPARE, "--out", "{d}/mine", "--overwrite"), 2,
+         ("mine", "holds no nftsm compare output", "notes.txt"), chain(write("mine/notes.txt", "mine"), lambda d: keep("mine", d)),
+         untouched("mine")),
+    Case("folder", "paper-rerun-without-overwrite", ("paper", "--out", "{d}/paper"), 2,
+         ("already holds an nftsm paper output", "nftsm paper ... --out {d}/paper --overwrite"),
+         chain(write("paper/summary.md", "# old\n"), write("paper/metrics.csv", "a\n1\n"), lambda d: keep("paper", d)), untouched("paper")),
+    Case("folder", "paper-crash-mid-write-keeps-old", ("paper", "--out", "{d}/paper", "--overwrite"), 2, ("disk is full",),
+         chain(write("paper/summary.md", "# old\n"), write("paper/metrics.csv", "a\n1\n"), lambda d: keep("paper", d)),
+         untouched("paper"), fault=lambda mp: _fail_on_call(mp, "nftsm.studies.paper", "simulate", 3)),
+    Case("folder", "paper-foreign-folder", ("paper", "--out", "{d}/mine"), 2, ("mine", "holds no nftsm paper output"),
+         chain(write("mine/thesis.tex", "x"), lambda d: keep("mine", d)), untouched("mine")),
+    Case("folder", "tune-rerun-without-overwrite", (*TUNE, "--out", "{d}/tune"), 2,
+         ("already holds an nftsm tune output", "--overwrite"), with_output("tune", TUNE), untouched("tune")),
+    Case("folder", "tune-rerun-with-overwrite", (*TUNE, "--out", "{d}/tune", "--overwrite"), 0, ("wrote 4 files",),
+         with_output("tune", TUNE), lambda d: json.loads((d / "tune" / "manifest.json").read_text())["files"]["best.toml"]),
+]
+
+
 def _refuse_atomic(monkeypatch, code: int) -> None:
     import nftsm.result
 

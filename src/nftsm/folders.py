@@ -145,15 +145,17 @@ def _digest(path: Path) -> tuple[int, str]:
 
 
 def write_manifest(folder: str | Path) -> Path:
-    """Write ``manifest.json`` listing every other file of ``folder`` (size, SHA-256) and the nftsm version."""
+    """Write ``manifest.json`` listing every other file of ``folder`` and its subfolders (relative
+    ``/``-separated names, size, SHA-256; hidden files left out) and the nftsm version."""
     from nftsm import __version__
 
     folder = Path(folder)
     files = {}
-    for path in sorted(folder.iterdir()):
-        if path.is_file() and path.name != MANIFEST:
+    for path in sorted(folder.rglob("*")):
+        name = path.relative_to(folder).as_posix()
+        if path.is_file() and name != MANIFEST and not any(part.startswith(".") for part in path.relative_to(folder).parts):
             size, digest = _digest(path)
-            files[path.name] = {"bytes": size, "sha256": digest}
+            files[name] = {"bytes": size, "sha256": digest}
     document = {"format": MANIFEST_FORMAT, "nftsm_version": __version__, "files": files}
     target = folder / MANIFEST
     target.write_text(json.dumps(document, indent=2, sort_keys=True) + "\n")
@@ -228,19 +230,61 @@ def check_run_target(out: str | Path, overwrite: bool) -> None:
         raise ResultFolderError(f"{out} already holds a run; pass --overwrite to replace it, or choose another --out")
 
 
-@contextlib.contextmanager
-def staged_folder(out: str | Path, overwrite: bool) -> Iterator[Path]:
-    """Yield an empty hidden sibling of ``out`` to write into; on success write its manifest and
-    swap it into place as ``out`` (the old run, if any, removed); on failure remove it.
+OUTPUT_SIGNATURES = {
+    "compare": ("metrics.csv", "metrics.md"),
+    "paper": ("metrics.csv", "summary.md"),
+    "tune": ("tune.json", "trials.csv"),
+}
+"""Files by which an output folder of ``nftsm compare``, ``paper`` and ``tune --out`` written
+before manifests is recognised (so ``--overwrite`` may replace it)."""
 
-    The sibling lock ``.OUT.lock`` is held throughout; leftovers of killed writes are removed first.
+
+def check_output_target(out: str | Path, overwrite: bool, command: str) -> None:
+    """Refuse ``out`` unless it is absent, an empty folder, or (with ``overwrite``) an output folder of ``nftsm command``.
+
+    Raises
+    ------
+    ResultFolderError
+        ``out`` is a file, holds an earlier output and ``overwrite`` is not set, or holds other files.
+    """
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise ResultFolderError(f"--out {out} is a file, not a folder; choose a folder")
+    if not out.is_dir():
+        return
+    entries = [p.name for p in out.iterdir() if not (p.name.startswith(".") and p.name.endswith(".tmp"))]
+    if not entries:
+        return
+    ours = (out / MANIFEST).is_file() or all((out / name).is_file() for name in OUTPUT_SIGNATURES.get(command, ("?",)))
+    if not ours:
+        shown = ", ".join(sorted(entries)[:5]) + (", ..." if len(entries) > 5 else "")
+        raise ResultFolderError(f"{out} is not empty and holds no nftsm {command} output ({shown}); choose a new or empty folder")
+    if not overwrite:
+        raise ResultFolderError(
+            f"{out} already holds an nftsm {command} output; pass --overwrite to replace it "
+            f"(nftsm {command} ... --out {out} --overwrite), or choose another --out"
+        )
+
+
+@contextlib.contextmanager
+def staged_folder(out: str | Path, overwrite: bool, command: str = "run") -> Iterator[Path]:
+    """Yield an empty hidden sibling of ``out`` to write into; on success write its manifest and
+    swap it into place as ``out`` (the old folder, if any, removed); on failure remove it.
+
+    The sibling lock ``.OUT.lock`` is held throughout; leftovers of killed writes are removed
+    first. ``command`` is ``"run"`` (``out`` checked by :func:`check_run_target`) or the command
+    whose output folder this is (``"compare"``, ``"paper"``, ``"tune"``:
+    :func:`check_output_target`); files in subfolders are listed and flushed too.
     """
     out = Path(out)
     parent = out.absolute().parent
     parent.mkdir(parents=True, exist_ok=True)
     with FolderLock(parent / f".{out.name}.lock", out):
         remove_leftovers(parent, prefix=f".{out.name}.")
-        check_run_target(out, overwrite)
+        if command == "run":
+            check_run_target(out, overwrite)
+        else:
+            check_output_target(out, overwrite, command)
         stage = Path(tempfile.mkdtemp(dir=parent, prefix=f".{out.name}.", suffix=".tmp"))
         try:
             yield stage
@@ -262,6 +306,24 @@ def staged_folder(out: str | Path, overwrite: bool) -> Iterator[Path]:
 
 
 def _fsync_folder(folder: Path) -> None:
-    for path in folder.iterdir():
+    """Flush every file of ``folder`` and its subfolders, then the folders themselves."""
+    folders = [folder]
+    for path in sorted(folder.rglob("*")):
+        if path.is_symlink():
+            continue
+        if path.is_dir():
+            folders.append(path)
+            continue
         with open(path, "rb+") as handle:
             os.fsync(handle.fileno())
+    for path in reversed(folders):
+        try:
+            fd = os.open(path, os.O_RDONLY)
+        except OSError:
+            continue
+        try:
+            os.fsync(fd)
+        except OSError:
+            pass
+        finally:
+            os.close(fd)

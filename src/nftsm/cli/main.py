@@ -38,8 +38,13 @@ def main() -> None:
 @click.option("--out", "out", type=click.Path(file_okay=False, path_type=Path), default=Path("results/paper"), show_default=True, help="Results folder.")
 @click.option("--format", "formats", default="png", show_default=True, help="Figure formats, comma-separated: png, pdf, svg.")
 @click.option("--animate", "with_animation", is_flag=True, help="Also write an animation (GIF) of the main paper-sine run.")
-def paper(out: Path, formats: str, with_animation: bool) -> None:
-    """Reproduce the paper's simulation section (Figures 2-9, metrics table, summary)."""
+@click.option("--overwrite", is_flag=True, help="Replace the output of an earlier nftsm paper in --out.")
+def paper(out: Path, formats: str, with_animation: bool, overwrite: bool) -> None:
+    """Reproduce the paper's simulation section (Figures 2-9, metrics table, summary).
+
+    The folder is written whole or not at all and ends with manifest.json; a folder holding an
+    earlier reproduction is replaced only with --overwrite.
+    """
     chosen = tuple(f.strip().lower() for f in formats.split(",") if f.strip())
     bad = [f for f in chosen if f not in ("png", "pdf", "svg")]
     if bad or not chosen:
@@ -47,13 +52,10 @@ def paper(out: Path, formats: str, with_animation: bool) -> None:
     from nftsm.studies.paper import reproduce_paper
 
     started = time.perf_counter()
-    reproduction = reproduce_paper(out, chosen)
+    reproduction = reproduce_paper(out, chosen, overwrite=overwrite, animation=with_animation)
     click.echo(reproduction.summary)
-    if with_animation:
-        from nftsm.outputs.animate import animate as make_animation
-        from nftsm.simulation.single import simulate
-
-        summary = make_animation(simulate("paper-sine"), out / "paper-sine.gif", view="whole")
+    if reproduction.animation is not None:
+        summary = reproduction.animation
         click.echo(f"wrote {summary.path} ({summary.frames} frames, {summary.bytes / 1e6:.2f} MB)")
     click.echo(f"wrote {len(reproduction.files)} files to {out} in {time.perf_counter() - started:.1f} s")
 
@@ -101,8 +103,10 @@ def run(scenario: str, overrides: tuple[str, ...], out: Path, overwrite: bool, s
 @click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE", help="Override a scenario field by dotted key; repeatable.")
 @click.option("--sample-rate", type=float, default=1000.0, show_default=True, help="Rate (Hz) at which chattering is measured under sampled control.")
 @click.option("--out", "out", type=click.Path(file_okay=False, path_type=Path), required=True, help="Output folder.")
-def compare(scenario: str, controllers: str, overrides: tuple[str, ...], sample_rate: float, out: Path) -> None:
+@click.option("--overwrite", is_flag=True, help="Replace the output of an earlier nftsm compare in --out.")
+def compare(scenario: str, controllers: str, overrides: tuple[str, ...], sample_rate: float, out: Path, overwrite: bool) -> None:
     """Run several laws on SCENARIO with the same conditions; write a metrics table and overlay figures."""
+    from nftsm.folders import check_output_target
     from nftsm.studies.compare import compare as run_compare
     from nftsm.studies.compare import load_for_compare, write_comparison
     from nftsm.studies.paper import metrics_table_markdown
@@ -116,8 +120,9 @@ def compare(scenario: str, controllers: str, overrides: tuple[str, ...], sample_
     base = run_user_code(load_for_compare, scenario, overrides)
     for law in laws:  # every name checked before anything runs
         run_user_code(base.with_overrides, {"controller.kind": law})
+    check_output_target(out, overwrite, "compare")  # before the work, and again under the lock when writing
     comparison = run_user_code(run_compare, base, laws, sample_rate)
-    write_comparison(comparison, out)
+    write_comparison(comparison, out, overwrite=overwrite)
     short = ("controller", "estimator", "status", "iae_x_e", "iae_y_e", "residual_e1", "residual_e2", "max_abs_tau", "chattering_tau1", "chattering_tau2")
     click.echo(metrics_table_markdown(comparison.rows, short))
     click.echo(comparison.note)

@@ -70,12 +70,17 @@ def sweep(sweep_file, out, limit, chunk_size, resume, overwrite, workers, schedu
 @click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True, help="Seed of the conditions and of the optimiser.")
 @click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE", help="Override a scenario field; repeatable.")
 @click.option("--out", "out", type=click.Path(file_okay=False, path_type=Path), default=None, help="Write tune.json, trials.csv and best.toml here.")
+@click.option("--overwrite", is_flag=True, help="Replace the output of an earlier nftsm tune in --out.")
 @click.option("--quiet", is_flag=True, help="No progress bar.")
-def tune(scenario, params, objective, constraints, trials, conditions, aggregate, ranges, seed, overrides, out, quiet):
+def tune(scenario, params, objective, constraints, trials, conditions, aggregate, ranges, seed, overrides, out, quiet, overwrite):
     """Tune the gains of SCENARIO for a robust objective over Monte Carlo conditions (Optuna TPE)."""
     from nftsm.errors import NftsmError
     from nftsm.studies.tune import tune_gains, write_tune
 
+    if out is not None:  # before the work, and again under the lock when writing
+        from nftsm.folders import check_output_target
+
+        check_output_target(out, overwrite, "tune")
     names = [p.strip() for p in params.split(",") if p.strip()]
     try:
         result = tune_gains(
@@ -87,7 +92,7 @@ def tune(scenario, params, objective, constraints, trials, conditions, aggregate
         raise UserError(str(error)) from None
     click.echo(result.report())
     if out is not None:
-        files = write_tune(result, out)
+        files = write_tune(result, out, overwrite=overwrite)
         click.echo(f"wrote {len(files)} files to {out}")
     if result.best is None:
         raise click.ClickException("no trial satisfied the constraints")

@@ -109,11 +109,26 @@ def compare(scenario: Scenario | str, controllers=None, sample_rate: float = 100
     return Comparison(rows=rows, results=results, note=note)
 
 
-def write_comparison(comparison: Comparison, out: str | Path, formats=("png",)) -> list[Path]:
-    """Write ``metrics.csv``, ``metrics.md`` and the overlay figures into ``out``."""
-    from nftsm.outputs import plots as plots
+def write_comparison(comparison: Comparison, out: str | Path, formats=("png",), overwrite: bool = False) -> list[Path]:
+    """Write ``metrics.csv``, ``metrics.md``, the overlay figures and ``scenarios/`` into ``out``,
+    whole or not at all (:func:`nftsm.folders.staged_folder`, ending with ``manifest.json``).
+
+    Raises
+    ------
+    ResultFolderError
+        ``out`` holds an earlier comparison and ``overwrite`` is false, holds other files, or is being written.
+    """
+    from nftsm.folders import staged_folder
 
     out = Path(out)
+    with staged_folder(out, overwrite, "compare") as stage:
+        files = _write_comparison(comparison, stage, formats)
+    return [out / path.relative_to(stage) for path in files]
+
+
+def _write_comparison(comparison: Comparison, out: Path, formats) -> list[Path]:
+    from nftsm.outputs import plots as plots
+
     files = []
     write_atomic(out / "metrics.csv", metrics_table_csv(comparison.rows))
     short = ("controller", "estimator", "status", "iae_x_e", "iae_y_e", "iae_theta_e", "settle_e1", "settle_e2", "residual_e1",
@@ -124,6 +139,7 @@ def write_comparison(comparison: Comparison, out: str | Path, formats=("png",)) 
         files += plots.save_figure(figure, out / name, formats)
     for kind, result in comparison.results.items():
         write_atomic(out / "scenarios" / f"{kind}.toml", result.scenario.to_toml())
+        files.append(out / "scenarios" / f"{kind}.toml")
     return files
 
 

@@ -14,6 +14,7 @@ import io
 import math
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 from nftsm.dynamics.finite_time import settle_times
 from nftsm.metrics import summary_metrics
@@ -48,6 +49,8 @@ class PaperReproduction:
     files: list[Path]
     predicted_settle: dict[str, float]
     summary: str
+    animation: Any = None
+    """The :class:`~nftsm.outputs.animate.AnimationSummary` of ``paper-sine.gif`` when asked for."""
 
 
 def _format(value) -> str:
@@ -72,8 +75,12 @@ def metrics_table_csv(rows: list[dict]) -> str:
     return buffer.getvalue()
 
 
-def reproduce_paper(out: str | Path, formats: tuple[str, ...] = ("png",)) -> PaperReproduction:
+def reproduce_paper(out: str | Path, formats: tuple[str, ...] = ("png",), overwrite: bool = False,
+                    animation: bool = False) -> PaperReproduction:
     """Run every case and write figures, ``metrics.csv``, ``metrics.md`` and ``summary.md``.
+
+    The folder is written whole or not at all (:func:`nftsm.folders.staged_folder`, ending with
+    ``manifest.json``): it is checked before any run, and a failure leaves the old folder (or none).
 
     Parameters
     ----------
@@ -81,10 +88,37 @@ def reproduce_paper(out: str | Path, formats: tuple[str, ...] = ("png",)) -> Pap
         Results folder (created).
     formats : tuple of str
         Figure formats (``png``, ``pdf``, ``svg``).
+    overwrite : bool
+        Replace an earlier ``nftsm paper`` folder.
+    animation : bool
+        Also write ``paper-sine.gif`` (the main paper-sine run, whole view).
+
+    Raises
+    ------
+    ResultFolderError
+        ``out`` holds an earlier output and ``overwrite`` is false, holds other files, or is being written.
     """
-    from nftsm.outputs import plots as plots
+    import dataclasses
+
+    from nftsm.folders import staged_folder
 
     out = Path(out)
+    with staged_folder(out, overwrite, "paper") as stage:
+        made = _reproduce_into(stage, formats)
+        movie = None
+        if animation:
+            from nftsm.outputs.animate import animate as make_animation
+
+            movie = make_animation(simulate("paper-sine"), stage / "paper-sine.gif", view="whole")
+    if movie is not None:
+        movie = dataclasses.replace(movie, path=out / movie.path.relative_to(stage))
+    files = [out / path.relative_to(stage) for path in made.files]
+    return dataclasses.replace(made, files=files, animation=movie)
+
+
+def _reproduce_into(out: Path, formats: tuple[str, ...]) -> PaperReproduction:
+    from nftsm.outputs import plots as plots
+
     rows: list[dict] = []
     files: list[Path] = []
     predicted = {}

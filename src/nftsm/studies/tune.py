@@ -590,21 +590,37 @@ def tune_gains(
     )
 
 
-def write_tune(result: TuneResult, out: str | Path) -> list[Path]:
-    """Write ``tune.json``, ``trials.csv``, ``report.md`` and ``best.toml`` atomically.
+def write_tune(result: TuneResult, out: str | Path, overwrite: bool = False) -> list[Path]:
+    """Write ``tune.json``, ``trials.csv``, ``report.md`` and ``best.toml`` into ``out``, whole or
+    not at all (:func:`nftsm.folders.staged_folder`, ending with ``manifest.json``).
 
     Parameters
     ----------
     result : TuneResult
     out : str or Path
+    overwrite : bool
+        Replace an earlier ``tune --out`` folder.
 
     Returns
     -------
     list of Path
+
+    Raises
+    ------
+    ResultFolderError
+        ``out`` holds an earlier tune output and ``overwrite`` is false, holds other files, or is being written.
     """
-    from nftsm.result import write_atomic
+    from nftsm.folders import staged_folder
 
     out = Path(out)
+    with staged_folder(out, overwrite, "tune") as stage:
+        _write_tune(result, stage)
+    return [out / "tune.json", out / "trials.csv", out / "report.md", out / "best.toml"]
+
+
+def _write_tune(result: TuneResult, out: Path) -> list[Path]:
+    from nftsm.result import write_atomic
+
     files = [out / "tune.json", out / "trials.csv", out / "report.md", out / "best.toml"]
     write_atomic(files[0], json.dumps(result.to_dict(), indent=2, allow_nan=True) + "\n")
     buffer = io.StringIO()
