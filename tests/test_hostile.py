@@ -5,7 +5,7 @@ traceback) and what is on disk afterwards. The classes:
 
 * ``toml``: scenario, sweep and sweep-base files that are not TOML, duplicate keys, binary, empty, missing
 * ``value``: ``--set`` values of the wrong type (booleans for numbers), shape or range
-* ``folder``: run folders whole or absent: existing runs, foreign folders, locks, leftovers, full/read-only disks
+* ``folder``: run, compare, paper and tune folders whole or absent: existing outputs, foreign folders, locks, leftovers, crashes, full/read-only disks
 * ``reader``: export / animate / report of folders that are incomplete, damaged or no longer valid
 * ``size``: runs and sweeps over the memory, disk or count budgets
 * ``sweep``: sweep options, spec values and folders (locks, leftovers)
