@@ -207,6 +207,19 @@ def is_run_folder(folder: Path) -> bool:
     return any((folder / name).exists() for name in (MANIFEST, *RUN_FILES))
 
 
+def _existing_entries(out: Path) -> list[str] | None:
+    """The entries of ``out`` other than leftovers, or None when it is absent; a file is refused."""
+    if out.exists() and not out.is_dir():
+        raise ResultFolderError(f"--out {out} is a file, not a folder; choose a folder")
+    if not out.is_dir():
+        return None
+    return [p.name for p in out.iterdir() if not (p.name.startswith(".") and p.name.endswith(".tmp"))]
+
+
+def _shown(entries: list[str]) -> str:
+    return ", ".join(sorted(entries)[:5]) + (", ..." if len(entries) > 5 else "")
+
+
 def check_run_target(out: str | Path, overwrite: bool) -> None:
     """Refuse ``out`` unless it is absent, an empty folder, or (with ``overwrite``) a run folder.
 
@@ -216,16 +229,11 @@ def check_run_target(out: str | Path, overwrite: bool) -> None:
         ``out`` is a file, holds a run and ``overwrite`` is not set, or holds other files.
     """
     out = Path(out)
-    if out.exists() and not out.is_dir():
-        raise ResultFolderError(f"--out {out} is a file, not a folder; choose a folder")
-    if not out.is_dir():
-        return
-    entries = [p.name for p in out.iterdir() if not (p.name.startswith(".") and p.name.endswith(".tmp"))]
+    entries = _existing_entries(out)
     if not entries:
         return
     if not is_run_folder(out):
-        shown = ", ".join(sorted(entries)[:5]) + (", ..." if len(entries) > 5 else "")
-        raise ResultFolderError(f"{out} is not empty and holds no run ({shown}); choose a new or empty folder")
+        raise ResultFolderError(f"{out} is not empty and holds no run ({_shown(entries)}); choose a new or empty folder")
     if not overwrite:
         raise ResultFolderError(f"{out} already holds a run; pass --overwrite to replace it, or choose another --out")
 
@@ -248,17 +256,12 @@ def check_output_target(out: str | Path, overwrite: bool, command: str) -> None:
         ``out`` is a file, holds an earlier output and ``overwrite`` is not set, or holds other files.
     """
     out = Path(out)
-    if out.exists() and not out.is_dir():
-        raise ResultFolderError(f"--out {out} is a file, not a folder; choose a folder")
-    if not out.is_dir():
-        return
-    entries = [p.name for p in out.iterdir() if not (p.name.startswith(".") and p.name.endswith(".tmp"))]
+    entries = _existing_entries(out)
     if not entries:
         return
     ours = (out / MANIFEST).is_file() or all((out / name).is_file() for name in OUTPUT_SIGNATURES.get(command, ("?",)))
     if not ours:
-        shown = ", ".join(sorted(entries)[:5]) + (", ..." if len(entries) > 5 else "")
-        raise ResultFolderError(f"{out} is not empty and holds no nftsm {command} output ({shown}); choose a new or empty folder")
+        raise ResultFolderError(f"{out} is not empty and holds no nftsm {command} output ({_shown(entries)}); choose a new or empty folder")
     if not overwrite:
         raise ResultFolderError(
             f"{out} already holds an nftsm {command} output; pass --overwrite to replace it "
