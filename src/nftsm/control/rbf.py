@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import math
 
+from nftsm.kernel import fastmath
 from nftsm.kernel.jit import compiled
 
 GAUSSIAN = 0
@@ -29,12 +30,20 @@ KERNEL_CODES = {"gaussian": GAUSSIAN, "literal": LITERAL}
 
 
 @compiled
-def rbf_activation(x: float, centre: float, width: float, kernel: int) -> float:
-    r"""One basis function :math:`h_{ij}` of eq (21) for a scalar input (module kernels)."""
+def rbf_activation(x: float, centre: float, width: float, kernel: int, fast: bool = False) -> float:
+    r"""One basis function :math:`h_{ij}` of eq (21) for a scalar input (module kernels).
+
+    ``fast`` takes the exponential from :func:`nftsm.kernel.fastmath.exp` (within 1 ulp, no
+    call, so a loop over nodes vectorises) instead of the C library's.
+    """
     d = x - centre
     if kernel == LITERAL:
-        return math.exp(-abs(d) / (2.0 * width * width))
-    return math.exp(-(d * d) / (2.0 * width * width))
+        argument = -abs(d) / (2.0 * width * width)
+    else:
+        argument = -(d * d) / (2.0 * width * width)
+    if fast:
+        return fastmath.exp(argument)
+    return math.exp(argument)
 
 
 @compiled
@@ -50,7 +59,41 @@ def rbf_activation_vector(features, centres, offset, width, kernel):
 
 
 @compiled
-def rbf_estimate_and_rate(features, error, weights, centres, width, gain, kernel, weight_rates):
+def rbf_activations(x1, x2, split, centres, width, kernel, fast, activations):
+    r"""Write :func:`rbf_activation` of every node into ``activations``: input ``x1`` for nodes
+    ``j < split``, ``x2`` from there on (both channels of the paper's networks in one loop).
+
+    One loop with no call in it when ``fast``, which LLVM vectorises (four nodes per
+    instruction); with the C library's exponential it is one call per node. ``centres`` has one
+    centre per node (scalar inputs).
+    """
+    if fast:
+        for j in range(activations.shape[0]):
+            x = x1 if j < split else x2
+            activations[j] = rbf_activation(x, centres[j], width, kernel, True)
+    else:
+        for j in range(activations.shape[0]):
+            x = x1 if j < split else x2
+            activations[j] = rbf_activation(x, centres[j], width, kernel, False)
+
+
+@compiled
+def rbf_output_and_rates(weights, rates, start, stop, error, gain):
+    r"""Network output, eq (20)/(23), of nodes ``start .. stop - 1``, whose activations are in
+    ``rates``; overwrites them with the weight rates :math:`F_i h_{ij} e_i` of eq (25).
+
+    Returns :math:`\hat\delta_i = \sum_j \hat w_{ij} h_{ij}`, summed in node order.
+    """
+    estimate = 0.0
+    for j in range(start, stop):
+        activation = rates[j]
+        estimate += weights[j] * activation
+        rates[j] = gain * activation * error
+    return estimate
+
+
+@compiled
+def rbf_estimate_and_rate(features, error, weights, centres, width, gain, kernel, weight_rates, fast=False):
     r"""Network output, eq (20)/(23), and the weight rate of eq (25) for one channel.
 
     Parameters
@@ -69,19 +112,20 @@ def rbf_estimate_and_rate(features, error, weights, centres, width, gain, kernel
         Kernel code.
     weight_rates : numpy.ndarray
         Shape ``(n,)``, written with :math:`F_i h_{ij} e_i`.
+    fast : bool
+        A scalar input's exponentials from :mod:`nftsm.kernel.fastmath`, vectorised over the
+        nodes (:func:`rbf_activations`).
 
     Returns
     -------
     float
         :math:`\hat\delta_i = \sum_j \hat w_{ij} h_{ij}`.
     """
-    estimate = 0.0
     d = features.shape[0]
-    for j in range(weights.shape[0]):
-        if d == 1:
-            activation = rbf_activation(features[0], centres[j], width, kernel)
-        else:
-            activation = rbf_activation_vector(features, centres, j * d, width, kernel)
-        estimate += weights[j] * activation
-        weight_rates[j] = gain * activation * error
-    return estimate
+    n = weights.shape[0]
+    if d == 1:  # the activations first, in one loop over the nodes, into weight_rates
+        rbf_activations(features[0], features[0], n, centres, width, kernel, fast, weight_rates)
+    else:
+        for j in range(n):
+            weight_rates[j] = rbf_activation_vector(features, centres, j * d, width, kernel)
+    return rbf_output_and_rates(weights, weight_rates, 0, n, error, gain)

@@ -30,7 +30,13 @@ def wrap_angle(angle: float) -> float:
 
 @compiled
 def kinematics(theta: float, v: float, w: float) -> tuple[float, float, float]:
-    r"""Unicycle kinematics, eq (4): :math:`\dot q = S(q) V`.
+    r"""Unicycle kinematics, eq (4), at heading ``theta``: :func:`kinematics_with_trig` of ``cos, sin theta``."""
+    return kinematics_with_trig(math.cos(theta), math.sin(theta), v, w)
+
+
+@compiled
+def kinematics_with_trig(cos_theta: float, sin_theta: float, v: float, w: float) -> tuple[float, float, float]:
+    r"""Unicycle kinematics, eq (4): :math:`\dot q = S(q) V`, given the heading's cosine and sine.
 
     .. math:: \dot x = v\cos\theta,\quad \dot y = v\sin\theta,\quad \dot\theta = \omega
 
@@ -39,7 +45,7 @@ def kinematics(theta: float, v: float, w: float) -> tuple[float, float, float]:
     tuple of float
         ``(x', y', theta')`` in m/s, m/s, rad/s.
     """
-    return v * math.cos(theta), v * math.sin(theta), w
+    return v * cos_theta, v * sin_theta, w
 
 
 @compiled
@@ -53,11 +59,25 @@ def pose_error(x: float, y: float, theta: float, x_r: float, y_r: float, theta_r
         \begin{pmatrix}x_r-x\\y_r-y\\\theta_r-\theta\end{pmatrix}
 
     ``theta_e`` is wrapped to ``[-pi, pi)`` so a wrapped reference heading gives the same error.
+    This is :func:`pose_error_with_trig` with ``cos theta, sin theta`` computed here.
+    """
+    return pose_error_with_trig(x, y, theta, math.cos(theta), math.sin(theta), x_r, y_r, theta_r)
+
+
+@compiled
+def pose_error_with_trig(
+    x: float, y: float, theta: float, cos_theta: float, sin_theta: float, x_r: float, y_r: float, theta_r: float
+) -> tuple[float, float, float]:
+    r"""Tracking error in the robot frame, eq (5) (see :func:`pose_error`), given ``cos theta, sin theta``.
+
+    The closed loop computes the heading's cosine and sine once per evaluation and shares them
+    between this error, the plant (:func:`kinematics_with_trig`) and the disturbance input
+    (:func:`disturbance_acceleration_with_trig`).
     """
     dx = x_r - x
     dy = y_r - y
-    c = math.cos(theta)
-    s = math.sin(theta)
+    c = cos_theta
+    s = sin_theta
     return c * dx + s * dy, -s * dx + c * dy, wrap_angle(theta_r - theta)
 
 
@@ -121,8 +141,17 @@ def disturbance_acceleration(theta: float, tau_d1: float, tau_d2: float, tau_d3:
         E' = \frac{1}{m I}\begin{pmatrix} I\cos\theta & I\sin\theta & 0\\ 0 & 0 & m\end{pmatrix}
 
     ``tau_d1, tau_d2`` are forces along the world x and y axes (N), ``tau_d3`` a yaw torque (N m).
+    This is :func:`disturbance_acceleration_with_trig` of ``cos theta, sin theta``.
     """
-    return (math.cos(theta) * tau_d1 + math.sin(theta) * tau_d2) / m, tau_d3 / I
+    return disturbance_acceleration_with_trig(math.cos(theta), math.sin(theta), tau_d1, tau_d2, tau_d3, m, I)
+
+
+@compiled
+def disturbance_acceleration_with_trig(
+    cos_theta: float, sin_theta: float, tau_d1: float, tau_d2: float, tau_d3: float, m: float, I: float
+) -> tuple[float, float]:
+    r""":func:`disturbance_acceleration`, eqs (14)-(15), given the heading's cosine and sine."""
+    return (cos_theta * tau_d1 + sin_theta * tau_d2) / m, tau_d3 / I
 
 
 @compiled
@@ -164,8 +193,33 @@ def full_model_acceleration(
     tuple of float
         ``(x'', y'', theta'')``.
     """
-    c = math.cos(theta)
-    s = math.sin(theta)
+    return full_model_acceleration_with_trig(
+        math.cos(theta), math.sin(theta), x_dot, y_dot, theta_dot, tau1, tau2, tau_d1, tau_d2, tau_d3, R, r, m, I,
+        constraint_sign,
+    )
+
+
+@compiled
+def full_model_acceleration_with_trig(
+    cos_theta: float,
+    sin_theta: float,
+    x_dot: float,
+    y_dot: float,
+    theta_dot: float,
+    tau1: float,
+    tau2: float,
+    tau_d1: float,
+    tau_d2: float,
+    tau_d3: float,
+    R: float,
+    r: float,
+    m: float,
+    I: float,
+    constraint_sign: float,
+) -> tuple[float, float, float]:
+    r""":func:`full_model_acceleration`, eq (26) corrected, given the heading's cosine and sine."""
+    c = cos_theta
+    s = sin_theta
     v = x_dot * c + y_dot * s
     lateral_disturbance = tau_d2 * c - tau_d1 * s
     constraint_force = constraint_sign * m * v * theta_dot - lateral_disturbance

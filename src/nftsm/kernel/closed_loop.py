@@ -14,18 +14,20 @@ import numpy as np
 
 from nftsm.control.baselines import disturbance_observer, disturbance_observer_rate
 from nftsm.control.kinematic import backstepping_velocity, backstepping_velocity_rate, kinematic_lyapunov
-from nftsm.control.rbf import rbf_estimate_and_rate
+from nftsm.control.rbf import rbf_activations, rbf_estimate_and_rate, rbf_output_and_rates
 from nftsm.dynamics.disturbances import disturbance_torque
 from nftsm.dynamics.references import SPLINE, reference_sample, spline_sample
 from nftsm.dynamics.robot import (
     disturbance_acceleration,
-    full_model_acceleration,
-    kinematics,
-    pose_error,
+    disturbance_acceleration_with_trig,
+    full_model_acceleration_with_trig,
+    kinematics_with_trig,
     pose_error_rate,
+    pose_error_with_trig,
     speed_acceleration,
     torque_for_acceleration,
 )
+from nftsm.kernel import fastmath
 from nftsm.kernel import layout as L
 from nftsm.kernel.jit import compiled
 
@@ -43,12 +45,30 @@ def reference_at(t, params):
 
 
 @compiled
+def heading_trig(theta, params):
+    """``(cos theta, sin theta)`` by the scenario's maths: the C library's, or
+    :func:`nftsm.kernel.fastmath.sincos` (one range reduction, no call) under ``simulation.math = "fast"``."""
+    if params[L.P_MATH] == L.MATH_FAST:
+        sin_theta, cos_theta = fastmath.sincos(theta)
+        return cos_theta, sin_theta
+    return math.cos(theta), math.sin(theta)
+
+
+@compiled
 def measure(state, params):
     """Pose and speeds ``(x, y, theta, v, w)`` of the robot from its plant state."""
     if params[L.P_PLANT_KIND] == L.PLANT_FULL:
-        theta = state[2]
-        v = state[3] * math.cos(theta) + state[4] * math.sin(theta)
-        return state[0], state[1], theta, v, state[5]
+        cos_theta, sin_theta = heading_trig(state[2], params)
+        return measure_with_trig(state, params, cos_theta, sin_theta)
+    return state[0], state[1], state[2], state[3], state[4]
+
+
+@compiled
+def measure_with_trig(state, params, cos_theta, sin_theta):
+    """:func:`measure` given the cosine and sine of the plant's heading ``state[2]``."""
+    if params[L.P_PLANT_KIND] == L.PLANT_FULL:
+        v = state[3] * cos_theta + state[4] * sin_theta
+        return state[0], state[1], state[2], v, state[5]
     return state[0], state[1], state[2], state[3], state[4]
 
 
@@ -65,11 +85,18 @@ def plant_rate(tau_d, state, u1, u2, params, rate):
     The inputs are the wheel torques ``tau1, tau2`` (N m): reduced plant eq (4) with eq (15),
     full plant eq (26) corrected. Under the ``kinematic_only`` law they are the speeds
     ``(v, w)`` themselves and the plant is eq (4) alone (ideal velocity tracking). ``tau_d`` is
-    :func:`disturbance_at` of the time.
+    :func:`disturbance_at` of the time. This is :func:`plant_rate_with_trig` of the heading's
+    :func:`heading_trig`.
     """
-    theta = state[2]
+    cos_theta, sin_theta = heading_trig(state[2], params)
+    plant_rate_with_trig(tau_d, state, cos_theta, sin_theta, u1, u2, params, rate)
+
+
+@compiled
+def plant_rate_with_trig(tau_d, state, cos_theta, sin_theta, u1, u2, params, rate):
+    """:func:`plant_rate` given the cosine and sine of the heading ``state[2]``."""
     if params[L.P_IDEAL_VELOCITY] != 0.0:
-        rate[0], rate[1], rate[2] = kinematics(theta, u1, u2)
+        rate[0], rate[1], rate[2] = kinematics_with_trig(cos_theta, sin_theta, u1, u2)
         rate[3] = 0.0
         rate[4] = 0.0
         return
@@ -79,8 +106,8 @@ def plant_rate(tau_d, state, u1, u2, params, rate):
     I = params[L.P_INERTIA]
     tau_d1, tau_d2, tau_d3 = tau_d
     if params[L.P_PLANT_KIND] == L.PLANT_FULL:
-        x_ddot, y_ddot, theta_ddot = full_model_acceleration(
-            theta, state[3], state[4], state[5], u1, u2, tau_d1, tau_d2, tau_d3, R, r, m, I,
+        x_ddot, y_ddot, theta_ddot = full_model_acceleration_with_trig(
+            cos_theta, sin_theta, state[3], state[4], state[5], u1, u2, tau_d1, tau_d2, tau_d3, R, r, m, I,
             params[L.P_CONSTRAINT_SIGN],
         )
         rate[0] = state[3]
@@ -90,10 +117,10 @@ def plant_rate(tau_d, state, u1, u2, params, rate):
         rate[4] = y_ddot
         rate[5] = theta_ddot
         return
-    rate[0], rate[1], rate[2] = kinematics(theta, state[3], state[4])
+    rate[0], rate[1], rate[2] = kinematics_with_trig(cos_theta, sin_theta, state[3], state[4])
     a_v, a_w = speed_acceleration(u1, u2, R, r, m, I)
     if params[L.P_DIST_MASK] != 0.0:
-        d_v, d_w = disturbance_acceleration(theta, tau_d1, tau_d2, tau_d3, m, I)
+        d_v, d_w = disturbance_acceleration_with_trig(cos_theta, sin_theta, tau_d1, tau_d2, tau_d3, m, I)
         a_v += d_v
         a_w += d_w
     rate[3] = a_v
@@ -101,7 +128,7 @@ def plant_rate(tau_d, state, u1, u2, params, rate):
 
 
 @compiled
-def _estimator_features(params, error, v, w, theta, t, features):
+def _estimator_features(params, error, v, w, cos_theta, sin_theta, t, features):
     """Fill the estimator's input vector (``estimator.inputs``) for one channel."""
     if features.shape[0] == 1 and params[L.P_EST_INPUT_0] == L.INPUT_E:
         features[0] = error  # the paper's network
@@ -115,9 +142,9 @@ def _estimator_features(params, error, v, w, theta, t, features):
         elif code == L.INPUT_W:
             features[k] = w
         elif code == L.INPUT_SIN_THETA:
-            features[k] = math.sin(theta)
+            features[k] = sin_theta
         elif code == L.INPUT_COS_THETA:
-            features[k] = math.cos(theta)
+            features[k] = cos_theta
         elif code == L.INPUT_SIN_T:
             features[k] = math.sin(t)
         else:
@@ -125,23 +152,32 @@ def _estimator_features(params, error, v, w, theta, t, features):
 
 
 @compiled
-def _rbf_estimates(params, e1, e2, v, w, theta, t, controller_state, controller_rate, signals):
+def _rbf_estimates(params, e1, e2, v, w, cos_theta, sin_theta, t, controller_state, controller_rate, signals):
     """RBF estimates of both channels, eqs (20)-(23), writing the weight rates of eq (25)."""
     nodes = int(params[L.P_NODES])
     d = int(params[L.P_EST_INPUTS])
     width = params[L.P_WIDTH]
     kernel = int(params[L.P_KERNEL])
     c0 = int(params[L.P_CENTRES_OFFSET])
+    fast = params[L.P_MATH] == L.MATH_FAST
+    if d == 1 and params[L.P_EST_INPUT_0] == L.INPUT_E:  # the paper's networks: both channels in one node loop
+        gain1 = params[L.P_GAIN1]
+        gain2 = params[L.P_GAIN2]
+        weights = controller_state[:2 * nodes]
+        rates = controller_rate[:2 * nodes]
+        rbf_activations(e1, e2, nodes, params[c0:c0 + 2 * nodes], width, kernel, fast, rates)
+        return (rbf_output_and_rates(weights, rates, 0, nodes, e1, gain1),
+                rbf_output_and_rates(weights, rates, nodes, 2 * nodes, e2, gain2))
     features = signals[L.N_SIGNALS:L.N_SIGNALS + d]
-    _estimator_features(params, e1, v, w, theta, t, features)
+    _estimator_features(params, e1, v, w, cos_theta, sin_theta, t, features)
     estimate1 = rbf_estimate_and_rate(
         features, e1, controller_state[:nodes], params[c0:c0 + nodes * d], width, params[L.P_GAIN1], kernel,
-        controller_rate[:nodes],
+        controller_rate[:nodes], fast,
     )
-    _estimator_features(params, e2, v, w, theta, t, features)
+    _estimator_features(params, e2, v, w, cos_theta, sin_theta, t, features)
     estimate2 = rbf_estimate_and_rate(
         features, e2, controller_state[nodes:2 * nodes], params[c0 + nodes * d:c0 + 2 * nodes * d], width,
-        params[L.P_GAIN2], kernel, controller_rate[nodes:2 * nodes],
+        params[L.P_GAIN2], kernel, controller_rate[nodes:2 * nodes], fast,
     )
     return estimate1, estimate2
 
@@ -157,6 +193,16 @@ def _saturate(value, limit):
 
 @compiled
 def control_law(law, t, reference, x, y, theta, v, w, controller_state, params, controller_rate, signals):
+    """:func:`control_law_with_trig` with the measured heading's :func:`heading_trig` computed here."""
+    cos_theta, sin_theta = heading_trig(theta, params)
+    return control_law_with_trig(
+        law, t, reference, x, y, theta, cos_theta, sin_theta, v, w, controller_state, params, controller_rate, signals
+    )
+
+
+@compiled
+def control_law_with_trig(law, t, reference, x, y, theta, cos_theta, sin_theta, v, w, controller_state, params,
+                          controller_rate, signals):
     """Evaluate the scenario's control law at one instant.
 
     Reference sample, pose error (5), kinematic law (7), speed error (13), the rate of ``V_c``
@@ -174,6 +220,8 @@ def control_law(law, t, reference, x, y, theta, v, w, controller_state, params, 
         :func:`reference_at` of ``t``.
     x, y, theta, v, w : float
         Measured pose and speeds.
+    cos_theta, sin_theta : float
+        Cosine and sine of ``theta`` (:func:`heading_trig`), shared with the plant.
     controller_state : numpy.ndarray
         RBF weights ``W1 (n), W2 (n)``, the observer's ``z1, z2``, then the law's own states.
     params : numpy.ndarray
@@ -195,7 +243,7 @@ def control_law(law, t, reference, x, y, theta, v, w, controller_state, params, 
     k2 = params[L.P_K2]
     k3 = params[L.P_K3]
     ideal_velocity = params[L.P_IDEAL_VELOCITY] != 0.0
-    x_e, y_e, theta_e = pose_error(x, y, theta, x_r, y_r, theta_r)
+    x_e, y_e, theta_e = pose_error_with_trig(x, y, theta, cos_theta, sin_theta, x_r, y_r, theta_r)
     v_c, w_c = backstepping_velocity(x_e, y_e, theta_e, v_r, w_r, k1, k2, k3)
     if ideal_velocity:
         v = v_c  # ideal velocity tracking: the robot moves at the commanded speeds
@@ -217,7 +265,8 @@ def control_law(law, t, reference, x, y, theta, v, w, controller_state, params, 
     delta_hat1 = 0.0
     delta_hat2 = 0.0
     if params[L.P_EST_KIND] == L.EST_RBF:
-        delta_hat1, delta_hat2 = _rbf_estimates(params, e1, e2, v, w, theta, t, controller_state, controller_rate, signals)
+        delta_hat1, delta_hat2 = _rbf_estimates(params, e1, e2, v, w, cos_theta, sin_theta, t, controller_state,
+                                                controller_rate, signals)
     observer_gain = params[L.P_OBSERVER_GAIN]
     observer1 = 0.0
     observer2 = 0.0
@@ -321,15 +370,17 @@ def closed_loop_rate_given(law, t, reference, tau_d, state, params, held, u1_hel
     ``reference`` is not read when ``held``.
     """
     dim = L.PLANT_DIM_FULL if params[L.P_PLANT_KIND] == L.PLANT_FULL else L.PLANT_DIM_REDUCED
+    cos_theta, sin_theta = heading_trig(state[2], params)  # once, for the measurement, the law and the plant
     if held:
         u1 = u1_held
         u2 = u2_held
         for i in range(dim, state.shape[0]):
             rate[i] = 0.0
     else:
-        x, y, theta, v, w = measure(state, params)
-        u1, u2 = control_law(law, t, reference, x, y, theta, v, w, state[dim:], params, rate[dim:], signals)
-    plant_rate(tau_d, state, u1, u2, params, rate)
+        x, y, theta, v, w = measure_with_trig(state, params, cos_theta, sin_theta)
+        u1, u2 = control_law_with_trig(law, t, reference, x, y, theta, cos_theta, sin_theta, v, w, state[dim:], params,
+                                       rate[dim:], signals)
+    plant_rate_with_trig(tau_d, state, cos_theta, sin_theta, u1, u2, params, rate)
     return u1, u2
 
 

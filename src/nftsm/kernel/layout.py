@@ -118,6 +118,8 @@ P_CONTROL_SAMPLED = 82
 P_SAMPLE_EVERY = 83
 P_DELAY_SAMPLES = 84
 P_STATE_BOUND = 85
+# maths of the hot transcendentals (simulation.math): MATH_LIBM or MATH_FAST
+P_MATH = 86
 PARAMETER_NAMES = (
     "PLANT_KIND",
     "R",
@@ -205,11 +207,15 @@ PARAMETER_NAMES = (
     "SAMPLE_EVERY",
     "DELAY_SAMPLES",
     "STATE_BOUND",
+    "MATH",
 )
 P_FIXED = len(PARAMETER_NAMES)
 MAX_ESTIMATOR_INPUTS = 8
 
 # --- codes ---------------------------------------------------------------------------------
+MATH_LIBM = 0
+MATH_FAST = 1
+MATH_CODES = {"libm": MATH_LIBM, "fast": MATH_FAST}
 PLANT_REDUCED = 0
 PLANT_FULL = 1
 PLANT_CODES = {"reduced": PLANT_REDUCED, "full": PLANT_FULL, "mujoco": PLANT_REDUCED}  # mujoco: reduced-layout state

@@ -123,6 +123,7 @@ def build_parameters(scenario: Scenario) -> np.ndarray:
         L.P_SAMPLE_EVERY: sim.sample_every,
         L.P_DELAY_SAMPLES: sim.delay_samples,
         L.P_STATE_BOUND: sim.state_bound,
+        L.P_MATH: L.MATH_CODES[sim.math],
     }
     for i, code in enumerate(est.inputs):
         values[L.P_EST_INPUT_0 + i] = L.ESTIMATOR_INPUT_CODES[code]

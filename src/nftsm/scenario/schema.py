@@ -476,6 +476,12 @@ class SimulationSettings(_Settings):
     rtol: float = Field(1e-6, description="solve_ivp: relative tolerance.")
     atol: float = Field(1e-9, description="solve_ivp: absolute tolerance.")
     state_bound: float = Field(1e6, description="A state component beyond this magnitude stops the run as diverged.")
+    math: Literal["libm", "fast"] = Field(
+        "libm",
+        description="Hot transcendentals: 'libm': the C library's; 'fast': the RBF's exponentials (one vectorised loop over"
+        " the nodes) and the heading's sine and cosine from nftsm.kernel.fastmath, each within 1 ulp, so a run differs"
+        " from 'libm' by rounding (docs/performance.md, 'Fewer transcendentals per step').",
+    )
 
     @field_validator("duration", "dt", "sample_time", "rtol", "atol", "state_bound")
     @classmethod

@@ -116,24 +116,60 @@ def reproduce_paper(out: str | Path, formats: tuple[str, ...] = ("png",), overwr
     return dataclasses.replace(made, files=files, animation=movie)
 
 
+def run_case(reading: str, disturbance: str, overrides: dict | None = None) -> tuple[Any, dict]:
+    """The runs of one case: ``(base scenario, {run label: Result})`` for every entry of ``RUNS``.
+
+    ``reading`` is a key of ``READINGS``, ``disturbance`` one of ``DISTURBANCES``; ``overrides``
+    (dotted keys, e.g. ``{"simulation.math": "fast"}``) apply to every run.
+    """
+    base = load_scenario(READINGS[reading], {"disturbance.kind": disturbance, "simulation.sample_time": SAMPLE_TIME,
+                                             **(overrides or {})})
+    return base, {label: simulate(base.with_overrides(changes)) for label, changes in RUNS}
+
+
+def case_rows(reading: str, disturbance: str, results: dict) -> list[dict]:
+    """The metrics rows of one case's results (:func:`run_case`), in the order of ``RUNS``."""
+    return [{"reading": reading, "disturbance": disturbance, "run": label, **summary_metrics(results[label])}
+            for label, _ in RUNS]
+
+
+def predicted_settle(reading: str, base) -> dict[str, float]:
+    """Quadrature settle times of eq (17) from the reading's initial speed errors and law."""
+    law = base.controller.settings  # the scenario's nftsm table
+    return {f"{reading}_{channel}": settle_times(e0, alpha=law.alpha, beta=law.beta, p=law.p, q=law.q, g=law.g,
+                                                 h=law.h).quadrature
+            for channel, e0 in zip(("e1", "e2"), base.initial_error.speed)}
+
+
+def paper_metrics(overrides: dict | None = None) -> tuple[list[dict], dict[str, float], str]:
+    """The metrics rows, predicted settle times and summary text of :func:`reproduce_paper`, without files.
+
+    ``overrides`` apply to every run (for example ``{"simulation.math": "fast"}``).
+    """
+    rows: list[dict] = []
+    predicted: dict[str, float] = {}
+    for reading in READINGS:
+        for disturbance in DISTURBANCES:
+            base, results = run_case(reading, disturbance, overrides)
+            rows += case_rows(reading, disturbance, results)
+            if disturbance == "none":
+                predicted.update(predicted_settle(reading, base))
+    return rows, predicted, _summary(rows, predicted)
+
+
 def _reproduce_into(out: Path, formats: tuple[str, ...]) -> PaperReproduction:
     from nftsm.outputs import plots as plots
 
     rows: list[dict] = []
     files: list[Path] = []
     predicted = {}
-    for reading, scenario_name in READINGS.items():
+    for reading in READINGS:
         for disturbance in DISTURBANCES:
             case = f"{reading}-{disturbance}"
-            base = load_scenario(scenario_name, {"disturbance.kind": disturbance, "simulation.sample_time": SAMPLE_TIME})
-            results = {}
-            for label, overrides in RUNS:
-                result = simulate(base.with_overrides(overrides))
-                results[label] = result
-                row = {"reading": reading, "disturbance": disturbance, "run": label}
-                row.update(summary_metrics(result))
-                rows.append(row)
-                write_atomic(out / "scenarios" / f"{case}-{label}.toml", result.scenario.to_toml())
+            base, results = run_case(reading, disturbance)
+            rows += case_rows(reading, disturbance, results)
+            for label, _ in RUNS:
+                write_atomic(out / "scenarios" / f"{case}-{label}.toml", results[label].scenario.to_toml())
             folder = out / "figures" / case
             main = results["nftsm-continuous"]
             smc = results["pi_smc-sampled"]
@@ -151,11 +187,7 @@ def _reproduce_into(out: Path, formats: tuple[str, ...]) -> PaperReproduction:
             ):
                 files += plots.save_figure(figure, folder / name, formats)
             if disturbance == "none":
-                law = base.controller.settings  # the scenario's nftsm table
-                for channel, e0 in zip(("e1", "e2"), base.initial_error.speed):
-                    predicted[f"{reading}_{channel}"] = settle_times(
-                        e0, alpha=law.alpha, beta=law.beta, p=law.p, q=law.q, g=law.g, h=law.h
-                    ).quadrature
+                predicted.update(predicted_settle(reading, base))
     write_atomic(out / "metrics.csv", metrics_table_csv(rows))
     markdown = metrics_table_markdown(rows)
     write_atomic(out / "metrics.md", markdown)
