@@ -71,13 +71,14 @@ def test_outputs_and_rates_of_a_channel_are_eq20_and_eq25():
 
 
 def test_the_fast_node_loop_vectorises_without_calls():
-    """LLVM turns the 'fast' node loop into <4 x double> code with no call in its body (the exp inlined)."""
+    """LLVM turns the 'fast' node loop into <N x double> code with no call in its body (the exp inlined)."""
     fresh = numba.njit(rbf_activations.py_func)  # compiled here, so its IR is there to read
     fresh(0.1, 0.2, 2, np.zeros(8), 0.2, GAUSSIAN, True, np.empty(8))
     ir = "\n".join(fresh.inspect_llvm().values())
     bodies = re.findall(r"^vector\.body[\w.]*:.*?(?=^\S|\Z)", ir, re.S | re.M)
     calls = re.compile(r"call [^@]*@(?!llvm\.fabs\.)")  # |x - c| of the literal kernel is an instruction
-    fast_bodies = [body for body in bodies if not calls.search(body) and body.count("fmul <4 x double>") >= 10]
+    vector_products = re.compile(r"fmul <\d+ x double>")  # 4 lanes here (AVX-512 machine), 2 with SSE2 only
+    fast_bodies = [body for body in bodies if not calls.search(body) and len(vector_products.findall(body)) >= 10]
     assert fast_bodies, "no call-free vectorised node loop"
 
 
