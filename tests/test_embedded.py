@@ -17,7 +17,7 @@ from click.testing import CliRunner
 
 from nftsm import Controller, Plant, ScenarioError
 from nftsm.cli.main import main
-from nftsm.embedded.compile import compile_controller
+from nftsm.embedded.compile import compile_controller, in_process_controller
 from nftsm.embedded.export import export_controller
 from nftsm.embedded.targets import PUBLIC, TARGETS
 from nftsm.scenario.schema import load_scenario
@@ -26,9 +26,12 @@ HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
 SAMPLED = {"simulation.control": "sampled"}
 LIBM = {"atan2", "cos", "exp", "fmod", "pow", "sin", "sincos", "sqrt", "memcpy", "memset"}
+LIBM_SINGLE = {"atan2f", "cosf", "expf", "fmodf", "powf", "sinf", "sincosf", "sqrtf", "memcpy", "memset"}
 AEABI = re.compile(r"__aeabi_(d(add|sub|mul|div|cmp(eq|ge|gt|lt|le|un))|d2lz|l2d|memcpy8|memclr8|memcpy|memclr)$")
+AEABI_SINGLE = re.compile(r"__aeabi_(f2lz|l2f|memcpy4|memclr4|memcpy|memclr)$")
 """The symbols an object may need: libm and libc's memcpy/memset, and on Cortex-M the
-run-time ABI's double helpers and memory functions (docs/embedded.md)."""
+run-time ABI's double helpers (float<->integer ones in single precision) and memory functions
+(docs/embedded.md)."""
 
 
 def _tool(name, package):
@@ -71,15 +74,16 @@ def recorded(sine):
     return _python_run(sine)
 
 
-def _replay(folder, records, build, run, repeat=0):
+def _replay(folder, records, build, run, repeat=0, dtype=np.float64):
     (folder / "in.bin").write_bytes(records.tobytes())
     subprocess.run([*build, "-O2", f"-I{folder}", str(HERE / "embedded" / "replay.c"), str(folder / "nftsm_controller.o"),
                     "-lm", "-o", str(folder / "replay")], check=True, capture_output=True, text=True)
     done = subprocess.run([*run, str(folder / "replay"), str(folder / "in.bin"), str(folder / "out.bin"), str(repeat)],
                           check=True, capture_output=True, text=True, timeout=600)
     raw = (folder / "out.bin").read_bytes()
-    commands = np.frombuffer(raw[:records.shape[0] * 16], dtype=np.float64).reshape(-1, 2)
-    singular = int(np.frombuffer(raw[records.shape[0] * 16:], dtype=np.intc)[0])
+    size = records.shape[0] * 2 * np.dtype(dtype).itemsize
+    commands = np.frombuffer(raw[:size], dtype=dtype).reshape(-1, 2)
+    singular = int(np.frombuffer(raw[size:], dtype=np.intc)[0])
     return commands, singular, done.stdout
 
 
@@ -195,11 +199,114 @@ def test_refuses_sensor_noise_single_precision_and_unknown_targets(tmp_path, sin
     noisy = load_scenario("paper-sine", {**SAMPLED, "sensor.pose_std": [1e-3, 1e-3, 1e-3]})
     with pytest.raises(ScenarioError, match="sensor noise"):
         export_controller(noisy, "host", tmp_path)
-    with pytest.raises(ScenarioError, match="single is not available"):
-        export_controller(sine, "host", tmp_path, precision="single")
+    with pytest.raises(ScenarioError, match="precision must be one of double, single; got 'half'"):
+        export_controller(sine, "host", tmp_path, precision="half")
     with pytest.raises(ScenarioError, match="unknown target"):
         export_controller(sine, "cortex-m0", tmp_path)
     done = CliRunner().invoke(main, ["export-controller", "paper-sine", "--target", "host", "--out", str(tmp_path),
                                      "--set", "sensor.speed_std=[0.001, 0.001]"])
     assert done.exit_code == 2 and "sensor noise" in done.output
     assert not (tmp_path / "nftsm_controller.o").exists()
+
+
+# --- single precision -------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def compiled_single(sine):
+    return compile_controller(sine, precision="single")
+
+
+def _in_process_commands(scenario, records, precision, output="torque"):
+    """Commands of :func:`in_process_controller` on the records rounded as the C harness rounds them."""
+    step = in_process_controller(scenario, output=output, precision=precision)
+    dtype = np.float32 if precision == "single" else np.float64
+    rounded = records.astype(dtype)
+    return np.array([step(r[0], r[1:4], r[4:6]) for r in rounded], dtype=dtype)
+
+
+def test_in_process_double_controller_is_controller_step(sine, recorded):
+    records, expected = recorded
+    commands = _in_process_commands(sine, records[:3000], "double")
+    assert np.array_equal(commands.view(np.int64), expected[:3000].view(np.int64))
+
+
+def test_single_precision_host_object_matches_in_process_bit_for_bit(tmp_path, sine, compiled_single, recorded):
+    _tool("gcc", "gcc")
+    exported = export_controller(sine, "host", tmp_path, precision="single", compiled=compiled_single)
+    records, double_commands = recorded
+    commands, singular, stdout = _replay(tmp_path, records, ["gcc"], [], repeat=5, dtype=np.float32)
+    expected = _in_process_commands(sine, records, "single")
+    assert np.array_equal(commands.view(np.int32), expected.view(np.int32))  # 20000 float commands, bit for bit
+    assert singular == 0
+    # single is not double: the commands differ from the double controller's, by float32 rounding
+    difference = np.abs(commands - double_commands)
+    assert 0 < difference.max() < 1e-2 * np.abs(double_commands).max()
+    header = (tmp_path / "nftsm_controller.h").read_text()
+    assert "typedef float nftsm_real;" in header and "nftsm_controller_step(nftsm_controller *c, float t, const float pose[3]" in header
+    assert exported.struct_bytes == compiled_single.struct_values * 4 == 296
+    defined, undefined = _symbols("nm", exported.object)
+    assert defined == set(PUBLIC) and undefined <= LIBM_SINGLE, undefined
+    if shutil.which("objdump"):  # no scalar or packed double arithmetic in the machine code
+        listing = subprocess.run(["objdump", "-d", str(exported.object)], check=True, capture_output=True, text=True).stdout
+        doubles = re.findall(r"\bv?(add|sub|mul|div|sqrt|cvtss2|cvtsi2|ucomi|comi|fmadd\w*)(sd|pd)\b", listing)
+        assert doubles == []
+    ns = float(re.search(r"ns_per_step (\S+)", stdout).group(1))
+    print(f"host single: object {exported.object_bytes} B, {ns / 1000:.3f} us per step")
+
+
+def test_single_precision_aarch64_under_qemu_matches_in_process(tmp_path, sine, compiled_single, recorded):
+    _tool("aarch64-linux-gnu-gcc", "gcc-aarch64-linux-gnu")
+    _tool("qemu-aarch64", "qemu-user")
+    export_controller(sine, "aarch64", tmp_path, precision="single", compiled=compiled_single)
+    records, _ = recorded
+    commands, singular, _ = _replay(tmp_path, records, ["aarch64-linux-gnu-gcc", "-static"], ["qemu-aarch64"], dtype=np.float32)
+    expected = _in_process_commands(sine, records, "single")
+    ulps = np.abs(commands.view(np.int32).astype(np.int64) - expected.view(np.int32).astype(np.int64))
+    difference = np.abs(commands - expected)
+    print(f"aarch64 single: {np.count_nonzero(ulps)} of {ulps.size} differ, max {ulps.max()} ulp, "
+          f"max |difference| {difference.max():.3g} of max |command| {np.abs(expected).max():.3g}")
+    # glibc's atan2f (the sine reference's heading) differs between x86-64 and AArch64 in the last
+    # place for some arguments (docs/embedded.md); the rest of the step is the same code. The
+    # differences stay at float32 rounding size relative to the commands.
+    assert singular == 0
+    assert difference.max() < 1e-4 * np.abs(expected).max()
+    assert np.count_nonzero(ulps) < 0.05 * ulps.size
+
+
+def test_single_precision_cortex_m4_has_no_double_arithmetic(tmp_path, sine, compiled_single):
+    _tool("arm-none-eabi-gcc", "gcc-arm-none-eabi")
+    libm = subprocess.run(["arm-none-eabi-gcc", "-print-file-name=libm.a"], capture_output=True, text=True).stdout.strip()
+    if not Path(libm).is_absolute():
+        pytest.skip("newlib's libm not found: install Debian's libnewlib-arm-none-eabi")
+    exported = export_controller(sine, "cortex-m4", tmp_path, precision="single", compiled=compiled_single)
+    image = tmp_path / "image.elf"
+    built = subprocess.run(["arm-none-eabi-gcc", *TARGETS["cortex-m4"].cflags, "-O2", f"-I{tmp_path}", str(HERE / "embedded" / "cortex_image.c"),
+                            str(exported.object), "--specs=nosys.specs", "-lm", "-o", str(image)], capture_output=True, text=True)
+    assert built.returncode == 0, built.stderr
+    defined, undefined = _symbols("arm-none-eabi-nm", exported.object)
+    assert defined == set(PUBLIC)
+    assert all(name in LIBM_SINGLE or AEABI_SINGLE.match(name) for name in undefined), undefined  # no __aeabi_d* soft double
+    listing = subprocess.run(["arm-none-eabi-objdump", "-d", str(exported.object)], check=True, capture_output=True, text=True).stdout
+    assert ".f32" in listing and ".f64" not in listing  # the FPU's single-precision instructions only
+    double_build = export_controller(sine, "cortex-m4", tmp_path / "double")
+    print(f"cortex-m4: single object {exported.object_bytes} B, double {double_build.object_bytes} B")
+
+
+def test_single_precision_closed_loop_tracks_like_double(sine):
+    """A float32 controller on the double plant: 5 s of paper-sine, pose within 1e-5 of the double loop."""
+    scenario = sine.with_overrides({"simulation.duration": 5.0})
+    poses = {}
+    for precision in ("double", "single"):
+        step = in_process_controller(scenario, precision=precision)
+        plant = Plant.from_scenario(scenario)
+        state = plant.reset()
+        trace = []
+        for k in range(round(5.0 / scenario.simulation.sample_time)):
+            t = k * scenario.simulation.sample_time
+            pose, speeds = plant.measure(state)
+            trace.append(pose)
+            state = plant.advance(state, np.array(step(t, pose, speeds), dtype=float), t, scenario.simulation.sample_time)
+        poses[precision] = np.array(trace)
+    difference = np.max(np.abs(poses["single"] - poses["double"]))
+    assert 0 < difference < 1e-5

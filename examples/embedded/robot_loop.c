@@ -3,6 +3,8 @@
  * Export the controller, then build and run (from this folder):
  *   nftsm export-controller paper-sine --target host --out build
  *   gcc -O2 -Ibuild robot_loop.c build/nftsm_controller.o -lm -o robot_loop && ./robot_loop
+ * (add --precision single to the export for a float controller: the same program builds, with
+ * nftsm_real = float)
  *
  * The "robots" stand in for your hardware: the paper's differential-drive model (eq (4) and
  * the speed dynamics v' = (tau1 + tau2) / (m r), w' = R (tau1 - tau2) / (I r), with the
@@ -22,7 +24,7 @@
 
 typedef struct { double x, y, theta, v, w; } robot;
 
-static void robot_advance(robot *r, const double tau[2], double dt) {
+static void robot_advance(robot *r, const nftsm_real tau[2], double dt) {
     const double R = 2.0, radius = 1.0, m = 1.0, I = 1.0;
     for (int i = 0; i < SUBSTEPS; i++) {
         double h = dt / SUBSTEPS;
@@ -46,7 +48,7 @@ int main(void) {
         double t = k * NFTSM_SAMPLE_TIME;
         for (int i = 0; i < 2; i++) {
             robot *r = &robots[i];
-            double pose[3] = {r->x, r->y, r->theta}, speeds[2] = {r->v, r->w}, tau[2];
+            nftsm_real pose[3] = {r->x, r->y, r->theta}, speeds[2] = {r->v, r->w}, tau[2];  /* float in a single-precision export */
             nftsm_controller_step(controller[i], t, pose, speeds, tau);
             if (nftsm_controller_singular(controller[i])) {
                 fprintf(stderr, "robot %d: the law met its singularity at t = %g s\n", i, t);

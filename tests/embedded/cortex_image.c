@@ -4,11 +4,11 @@
 #include "nftsm_controller.h"
 
 static nftsm_controller_storage storage;
-volatile double commands[20];
+volatile nftsm_real commands[20];
 
 int main(void) {
     nftsm_controller *c = (nftsm_controller *)&storage;
-    double pose[3] = {0.0, 0.0, 0.0}, speeds[2] = {0.0, 0.0}, command[2];
+    nftsm_real pose[3] = {0, 0, 0}, speeds[2] = {0, 0}, command[2];
     if (nftsm_controller_size() != NFTSM_CONTROLLER_SIZE) return 1;
     nftsm_controller_init(c);
     for (int k = 0; k < 10; k++) {

@@ -297,7 +297,7 @@ def settle_time(p: int, q: int, g: int, h: int, alpha: float, beta: float, e0: f
 @click.option("--target", required=True, type=click.Choice(["host", "aarch64", "cortex-m4", "cortex-m7", "cortex-m4-soft", "cortex-m7-soft"]),
               help="host: x86-64 Linux; aarch64: 64-bit ARM Linux; cortex-m4/-m7: hard-float ABI (-soft: no FPU).")
 @click.option("--precision", default="double", show_default=True, type=click.Choice(["double", "single"]),
-              help="Floating-point precision (single is refused, see docs/embedded.md).")
+              help="Floating-point precision: double (bit-identical to nftsm.Controller) or single (float32 throughout, for single-precision FPUs such as the Cortex-M4F).")
 @click.option("--output", "output", default="torque", show_default=True, type=click.Choice(["torque", "velocity"]),
               help="What step writes: wheel torques, or the kinematic law's (v_c, w_c).")
 @click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE", help="Override a scenario field by dotted key; repeatable.")

@@ -8,16 +8,21 @@ constant array (numba freezes a global array into the module, and LLVM folds the
 the scenario does not take); ``init`` copies the state of :meth:`Controller.reset` into the
 caller's memory; ``singular`` reads the law's event flag of the last step.
 
-The caller's memory (``nftsm_controller``) is ``struct_doubles`` doubles: the controller's
-work array (:func:`nftsm.kernel.component.work_layout`: memory, state, rate, signals), padded
-to an even length, then the delay queue (``DELAY_SAMPLES + 1`` rows of 2). Nothing else is
-kept anywhere: no global mutable state, no heap.
+In single precision (``precision="single"``) the same entries are compiled from the
+single-precision versions of the same functions (:func:`nftsm.kernel.precision.single_precision`:
+float32 throughout, or the compile fails), on float32 memory, arguments and parameters.
+
+The caller's memory (``nftsm_controller``) is ``struct_values`` values of the precision's type:
+the controller's work array (:func:`nftsm.kernel.component.work_layout`: memory, state, rate,
+signals), padded to an even length, then the delay queue (``DELAY_SAMPLES + 1`` rows of 2).
+Nothing else is kept anywhere: no global mutable state, no heap.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
 from nftsm.errors import ScenarioError
@@ -31,6 +36,11 @@ INIT = "nftsm_controller_init"
 SINGULAR = "nftsm_controller_singular"
 SIZE = "nftsm_controller_size"
 ENTRIES = (STEP, INIT, SINGULAR)
+PRECISIONS = ("double", "single")
+C_TYPES = {"double": "double", "single": "float"}
+VALUE_BYTES = {"double": 8, "single": 4}
+DTYPES = {"double": np.float64, "single": np.float32}
+NUMBA_TYPES = {"double": numba.float64, "single": numba.float32}
 
 
 @dataclass(frozen=True)
@@ -42,27 +52,35 @@ class CompiledController:
     ir : str
         LLVM IR of one module holding the three entries (named ``nftsm_controller_*``) and
         everything they call, the rest internal.
-    struct_doubles : int
-        Doubles of the caller's ``nftsm_controller`` memory.
+    struct_values : int
+        Values (doubles, or floats in single precision) of the caller's ``nftsm_controller`` memory.
     work_length, queue_rows : int
         Length of the work array and rows of the delay queue inside it.
     scenario_name : str
         The scenario's name.
     output : str
         ``"torque"`` or ``"velocity"``.
+    precision : str
+        ``"double"`` or ``"single"``.
     """
 
     ir: str
-    struct_doubles: int
+    struct_values: int
     work_length: int
     queue_rows: int
     scenario_name: str
     output: str
+    precision: str = "double"
+
+    @property
+    def c_type(self) -> str:
+        """The C type of the entries' real numbers: ``double`` or ``float``."""
+        return C_TYPES[self.precision]
 
     @property
     def struct_bytes(self) -> int:
         """Bytes of the caller's ``nftsm_controller`` memory."""
-        return 8 * self.struct_doubles
+        return VALUE_BYTES[self.precision] * self.struct_values
 
 
 def check_exportable(scenario: Scenario) -> None:
@@ -90,7 +108,80 @@ def check_exportable(scenario: Scenario) -> None:
         )
 
 
-def compile_controller(scenario: Scenario, output: str = "torque") -> CompiledController:
+@dataclass(frozen=True)
+class _Memory:
+    """Layout of a controller's memory: the work array, padded to an even length, then the delay queue."""
+
+    params: np.ndarray
+    initial: np.ndarray  # Controller.reset: work zero but the controller's state, queue empty
+    work_length: int
+    queue_rows: int
+    event_index: int
+
+    @property
+    def total(self) -> int:
+        return self.initial.shape[0]
+
+    @property
+    def queue_start(self) -> int:
+        """First row of the queue in the memory seen as rows of 2."""
+        return (self.total - 2 * self.queue_rows) // 2
+
+
+def _memory(scenario: Scenario) -> _Memory:
+    params = build_parameters(scenario)
+    dim = L.plant_dim(int(params[L.P_PLANT_KIND]))
+    controller_initial = initial_state(scenario, params)[dim:]
+    state, _, signals, work_length = work_layout(controller_initial.shape[0])
+    queue_rows = scenario.simulation.delay_samples + 1
+    initial = np.zeros(work_length + work_length % 2 + 2 * queue_rows)
+    initial[state] = controller_initial
+    return _Memory(params, initial, work_length, queue_rows, signals.start + L.S_EVENT)
+
+
+def _checked_step(scenario: Scenario, output: str, precision: str):
+    """The law and :func:`~nftsm.kernel.component.controller_step` in ``precision``, after the checks."""
+    from nftsm.kernel.component import controller_step
+    from nftsm.kernel.precision import single_precision
+
+    if output not in OUTPUT_CODES:
+        raise ScenarioError(f"export-controller: output must be one of {', '.join(OUTPUT_CODES)}; got {output!r}")
+    if precision not in PRECISIONS:
+        raise ScenarioError(f"export-controller: precision must be one of {', '.join(PRECISIONS)}; got {precision!r}")
+    check_exportable(scenario)
+    law = scenario.controller.law.speed_loop
+    if precision == "single":
+        return single_precision(law), single_precision(controller_step)
+    return law, controller_step
+
+
+def in_process_controller(scenario: Scenario, output: str = "torque", precision: str = "double"):
+    """The exported controller's ``step`` run in this process: ``step(t, pose, speeds) -> (c1, c2)``.
+
+    The same compiled function graph as :func:`compile_controller`'s ``step`` entry, on the
+    same memory layout, but with the parameters an ordinary array (not constants folded into
+    the code) and called from Python. A check of the C object (they must agree bit for bit)
+    and, in single precision, the way to measure a float32 controller in a Python loop.
+    """
+    law, step_function = _checked_step(scenario, output, precision)
+    layout = _memory(scenario)
+    dtype = DTYPES[precision]
+    params = layout.params.astype(dtype)
+    memory = layout.initial.astype(dtype)
+    work = memory[:layout.work_length]
+    queue = memory.reshape(-1, 2)[layout.queue_start:]
+    code = OUTPUT_CODES[output]
+
+    def step(t, pose, speeds):
+        x, y, theta = (dtype(value) for value in pose)
+        v, w = (dtype(value) for value in speeds)
+        out1, out2, _ = step_function(law, dtype(t), x, y, theta, v, w, params, work, queue, code)
+        return out1, out2
+
+    return step
+
+
+def compile_controller(scenario: Scenario, output: str = "torque", precision: str = "double") -> CompiledController:
     """Compile the C-ABI entries of a scenario's controller (numba, host LLVM IR).
 
     Parameters
@@ -99,6 +190,9 @@ def compile_controller(scenario: Scenario, output: str = "torque") -> CompiledCo
         The scenario; its sampled controller is what is exported (``simulation.sample_time``).
     output : str
         ``"torque"`` or ``"velocity"`` (see :class:`~nftsm.Controller`).
+    precision : str
+        ``"double"`` (float64, bit-identical to :class:`~nftsm.Controller`) or ``"single"``
+        (float32 throughout: :func:`nftsm.kernel.precision.single_precision`).
 
     Returns
     -------
@@ -107,34 +201,24 @@ def compile_controller(scenario: Scenario, output: str = "torque") -> CompiledCo
     Raises
     ------
     ScenarioError
-        A scenario :func:`check_exportable` refuses, or a bad ``output``.
+        A scenario :func:`check_exportable` refuses, or a bad ``output`` or ``precision``.
     """
-    from numba import carray, cfunc, float64, intc, types
+    from numba import carray, cfunc, intc, types
 
-    from nftsm.kernel.component import controller_step
-
-    if output not in OUTPUT_CODES:
-        raise ScenarioError(f"export-controller: output must be one of {', '.join(OUTPUT_CODES)}; got {output!r}")
-    check_exportable(scenario)
-    params = build_parameters(scenario)
-    dim = L.plant_dim(int(params[L.P_PLANT_KIND]))
-    controller_initial = initial_state(scenario, params)[dim:]
-    state, _, signals, work_length = work_layout(controller_initial.shape[0])
-    work_padded = work_length + work_length % 2
-    queue_rows = scenario.simulation.delay_samples + 1
-    total = work_padded + 2 * queue_rows
-    initial = np.zeros(total)
-    initial[state] = controller_initial  # Controller.reset: work zero but the state, queue empty
-    event_index = signals.start + L.S_EVENT
-    law = scenario.controller.law.speed_loop
-    code = OUTPUT_CODES[output]
+    law, step_function = _checked_step(scenario, output, precision)
+    layout = _memory(scenario)
+    real = NUMBA_TYPES[precision]
+    total = layout.total
+    work_length = layout.work_length
     rows = total // 2
-    queue_start = work_padded // 2
+    queue_start = layout.queue_start
+    event_index = layout.event_index
+    code = OUTPUT_CODES[output]
     # numba freezes these arrays of the closure into the module as constants
-    PARAMS = params.copy()
-    INITIAL = initial
+    PARAMS = layout.params.astype(DTYPES[precision])
+    INITIAL = layout.initial.astype(DTYPES[precision])
 
-    double_p = types.CPointer(float64)
+    real_p = types.CPointer(real)
 
     def step(memory, t, pose, speeds, command):
         work = carray(memory, (total,))[:work_length]
@@ -142,7 +226,7 @@ def compile_controller(scenario: Scenario, output: str = "torque") -> CompiledCo
         p = carray(pose, (3,))
         s = carray(speeds, (2,))
         out = carray(command, (2,))
-        out1, out2, _ = controller_step(law, t, p[0], p[1], p[2], s[0], s[1], PARAMS, work, queue, code)
+        out1, out2, _ = step_function(law, t, p[0], p[1], p[2], s[0], s[1], PARAMS, work, queue, code)
         out[0] = out1
         out[1] = out2
 
@@ -156,22 +240,22 @@ def compile_controller(scenario: Scenario, output: str = "torque") -> CompiledCo
 
     options = {"nopython": True, "error_model": "numpy", "no_cpython_wrapper": True}
     entries = (
-        cfunc(types.void(double_p, float64, double_p, double_p, double_p), **options)(step),
-        cfunc(types.void(double_p), **options)(init),
-        cfunc(intc(double_p), **options)(singular),
+        cfunc(types.void(real_p, real, real_p, real_p, real_p), **options)(step),
+        cfunc(types.void(real_p), **options)(init),
+        cfunc(intc(real_p), **options)(singular),
     )
-    ir = _link([(entry, name) for entry, name in zip(entries, ENTRIES, strict=True)])
-    return CompiledController(ir, total, work_length, queue_rows, scenario.name, output)
+    ir = _link([(entry, name) for entry, name in zip(entries, ENTRIES, strict=True)], C_TYPES[precision])
+    return CompiledController(ir, total, work_length, layout.queue_rows, scenario.name, output, precision)
 
 
 _VOID_WRAPPERS = {
     # numba's C wrapper of a void cfunc returns a (null) pointer: a real void entry calls it
-    STEP: ("ptr %c, double %t, ptr %pose, ptr %speeds, ptr %command", "ptr %c, double %t, ptr %pose, ptr %speeds, ptr %command"),
-    INIT: ("ptr %c", "ptr %c"),
+    STEP: "ptr %c, {real} %t, ptr %pose, ptr %speeds, ptr %command",
+    INIT: "ptr %c",
 }
 
 
-def _link(entries) -> str:
+def _link(entries, real: str) -> str:
     """One module of the entries' libraries, the entries renamed, everything else internal."""
     import llvmlite.binding as llvm
 
@@ -181,7 +265,7 @@ def _link(entries) -> str:
     for entry, name in entries:
         part = llvm.parse_assembly(entry._library.get_llvm_str())
         if name in _VOID_WRAPPERS:
-            parameters, arguments = _VOID_WRAPPERS[name]
+            parameters = arguments = _VOID_WRAPPERS[name].format(real=real)
             part.get_function(entry.native_name).name = f"{name}_numba"
             wrappers.append(f"define void @{name}({parameters}) {{\n  %r = call ptr @{name}_numba({arguments})\n  ret void\n}}\n")
             exported.add(f"{name}_numba")

@@ -16,7 +16,7 @@ import subprocess
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from nftsm.embedded.compile import ENTRIES, SIZE, CompiledController, compile_controller
+from nftsm.embedded.compile import ENTRIES, PRECISIONS, SIZE, CompiledController, compile_controller
 from nftsm.embedded.targets import Target, emit_object, get_target, retarget
 from nftsm.errors import ScenarioError
 from nftsm.scenario.schema import Scenario
@@ -24,7 +24,6 @@ from nftsm.scenario.schema import Scenario
 HEADER = "nftsm_controller.h"
 OBJECT = "nftsm_controller.o"
 README = "README"
-PRECISIONS = ("double", "single")
 
 
 @dataclass
@@ -60,8 +59,10 @@ class Export:
 def header_text(compiled: CompiledController, scenario: Scenario, target: Target) -> str:
     """The C header of an exported controller."""
     sim = scenario.simulation
+    real = compiled.c_type
     return f"""/* nftsm_controller.h - the sampled controller of the nftsm scenario "{scenario.name}",
- * exported by `nftsm export-controller` for the target {target.name} ({target.triple}).
+ * exported by `nftsm export-controller` for the target {target.name} ({target.triple}),
+ * in {compiled.precision} precision ({real}).
  * Output: {compiled.output} ({'wheel torques tau1, tau2 in N m' if compiled.output == 'torque' else 'kinematic speeds v_c (m/s), w_c (rad/s)'}).
  * Call nftsm_controller_step once every NFTSM_SAMPLE_TIME seconds.
  *
@@ -81,6 +82,8 @@ extern "C" {{
 #define NFTSM_CONTROLLER_SIZE {compiled.struct_bytes}u     /* bytes of an nftsm_controller (8-byte aligned) */
 #define NFTSM_SAMPLE_TIME {sim.sample_time!r}     /* s: the controller's period */
 #define NFTSM_DELAY_SAMPLES {sim.delay_samples}
+#define NFTSM_SINGLE_PRECISION {int(compiled.precision == "single")}
+typedef {real} nftsm_real;   /* the controller's real numbers */
 
 typedef struct nftsm_controller nftsm_controller;   /* opaque */
 
@@ -101,8 +104,8 @@ void nftsm_controller_init(nftsm_controller *c);
 
 /* One sample at time t (s): measured pose (x, y, theta: m, m, rad, theta unwrapped) and
  * speeds (v, w: m/s, rad/s) in, command out - what nftsm.Controller.step returns. */
-void nftsm_controller_step(nftsm_controller *c, double t, const double pose[3],
-                           const double speeds[2], double command[2]);
+void nftsm_controller_step(nftsm_controller *c, {real} t, const {real} pose[3],
+                           const {real} speeds[2], {real} command[2]);
 
 /* Nonzero when the last step met the law's singularity (nftsm.errors.SingularControl in Python). */
 int nftsm_controller_singular(const nftsm_controller *c);
@@ -119,7 +122,7 @@ def readme_text(scenario: Scenario, target: Target, compiled: CompiledController
     """The README written beside the object."""
     flags = " ".join(target.cflags)
     link = "-lm" if target.name in ("host", "aarch64") else "--specs=nosys.specs -lm   (or your startup files and linker script)"
-    return f"""nftsm controller: scenario "{scenario.name}", output {compiled.output}, target {target.name}
+    return f"""nftsm controller: scenario "{scenario.name}", output {compiled.output}, target {target.name}, {compiled.precision} precision
 {target.description}
 LLVM triple {target.triple}, cpu {target.cpu}, features "{target.features}".
 
@@ -166,13 +169,13 @@ def export_controller(
     out : Path
         Output folder (created).
     precision : str
-        ``"double"``; ``"single"`` is refused (see docs/embedded.md: the kernel's float64
-        constants make a float32 compile mixed precision).
+        ``"double"`` or ``"single"`` (the same functions compiled on float32, see
+        :mod:`nftsm.kernel.precision` and docs/embedded.md).
     output : str
         ``"torque"`` or ``"velocity"``.
     compiled : CompiledController, optional
-        This scenario's :func:`~nftsm.embedded.compile.compile_controller` (for ``output``),
-        to write several targets from one compilation.
+        This scenario's :func:`~nftsm.embedded.compile.compile_controller` (for ``output``
+        and ``precision``), to write several targets from one compilation.
 
     Returns
     -------
@@ -185,14 +188,13 @@ def export_controller(
     """
     chosen = get_target(target)
     if precision not in PRECISIONS:
-        raise ScenarioError(f"export-controller: precision must be double or single; got {precision!r}")
-    if precision == "single":
+        raise ScenarioError(f"export-controller: precision must be one of {', '.join(PRECISIONS)}; got {precision!r}")
+    compiled = compiled or compile_controller(scenario, output, precision)
+    if (compiled.output, compiled.precision) != (output, precision):
         raise ScenarioError(
-            "export-controller: --precision single is not available: numba types the kernel's float literals as "
-            "float64, so compiling the same functions on float32 arrays still computes in double "
-            "(docs/embedded.md, 'Single precision'); export double"
+            f"export-controller: the compiled controller given is {compiled.output}/{compiled.precision}, "
+            f"not the {output}/{precision} asked"
         )
-    compiled = compiled or compile_controller(scenario, output)
     ir = retarget(compiled.ir, chosen, compiled.struct_bytes)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)

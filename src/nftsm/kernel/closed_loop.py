@@ -28,6 +28,7 @@ from nftsm.dynamics.robot import (
 )
 from nftsm.kernel import layout as L
 from nftsm.kernel.jit import compiled
+from nftsm.kernel.precision import standard_normal_like
 
 
 @compiled
@@ -378,11 +379,11 @@ def sample_control(law, t, reference, x, y, theta, v, w, controller_state, param
     """
     std = params[L.P_SENSOR_STD_X:L.P_SENSOR_STD_W + 1]
     if std[0] > 0.0 or std[1] > 0.0 or std[2] > 0.0 or std[3] > 0.0 or std[4] > 0.0:
-        x += std[0] * np.random.standard_normal()
-        y += std[1] * np.random.standard_normal()
-        theta += std[2] * np.random.standard_normal()
-        v += std[3] * np.random.standard_normal()
-        w += std[4] * np.random.standard_normal()
+        x += std[0] * standard_normal_like(x)
+        y += std[1] * standard_normal_like(y)
+        theta += std[2] * standard_normal_like(theta)
+        v += std[3] * standard_normal_like(v)
+        w += std[4] * standard_normal_like(w)
     c1, c2 = control_law(law, t, reference, x, y, theta, v, w, controller_state, params, controller_rate, scratch)
     delay = queue.shape[0] - 1
     if samples_taken > 0:

@@ -113,7 +113,7 @@ def controller_sample(law, t, reference, x, y, theta, v, w, params, controller_s
 @compiled
 def controller_advance(params, controller_state, controller_rate):
     """Advance the controller's state by one forward-Euler step of ``sample_time`` (in place)."""
-    sample_time = int(params[L.P_SAMPLE_EVERY]) * params[L.P_DT]
+    sample_time = params[L.P_SAMPLE_EVERY] * params[L.P_DT]  # a whole number times dt, on floats
     for i in range(controller_state.shape[0]):
         controller_state[i] += sample_time * controller_rate[i]
 

@@ -1,0 +1,68 @@
+"""Single against double precision: the exported controller's error over the paper scenarios.
+
+Run: ``python bench/single_precision_error.py``.
+
+For each scenario, a 20 s sampled loop is closed twice on the same double-precision plant
+(:class:`nftsm.Plant`): once by the double controller, once by the single-precision one
+(:func:`nftsm.embedded.compile.in_process_controller`, the function graph the C object of
+``--precision single`` is compiled from, called from Python). Printed: the largest difference of
+the commands and of the pose along the run, and the position error of each loop over its last
+10 s (how well each tracks).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+
+import numpy as np
+
+from nftsm import Plant
+from nftsm.embedded.compile import in_process_controller
+from nftsm.scenario.schema import load_scenario
+
+SCENARIOS = ("paper-sine", "paper-circle", "turtlebot3-sine")
+
+
+def closed_loop(scenario, precision: str):
+    """Commands, poses and reference positions of a sampled loop with the exported controller of ``precision``."""
+    step = in_process_controller(scenario, precision=precision)
+    plant = Plant.from_scenario(scenario)
+    state = plant.reset()
+    sample_time = scenario.simulation.sample_time
+    n = round(scenario.simulation.duration / sample_time)
+    commands = np.zeros((n, 2))
+    poses = np.zeros((n, 3))
+    for k in range(n):
+        t = k * sample_time
+        pose, speeds = plant.measure(state)
+        poses[k] = pose
+        commands[k] = step(t, pose, speeds)
+        state = plant.advance(state, commands[k], t, sample_time)
+    return commands, poses
+
+
+def compare(name: str) -> dict:
+    scenario = load_scenario(name, {"simulation.control": "sampled"})
+    double_commands, double_poses = closed_loop(scenario, "double")
+    single_commands, single_poses = closed_loop(scenario, "single")
+    late = slice(len(double_poses) // 2, None)
+    return {
+        "scenario": name,
+        "max_command_difference": float(np.max(np.abs(single_commands - double_commands))),
+        "max_abs_command": float(np.max(np.abs(double_commands))),
+        "max_pose_difference": float(np.max(np.abs(single_poses - double_poses))),
+        "late_pose_difference": float(np.max(np.abs(single_poses[late] - double_poses[late]))),
+        "finite": bool(np.all(np.isfinite(single_commands))),
+    }
+
+
+def main(argv: list[str]) -> int:
+    rows = [compare(name) for name in SCENARIOS]
+    print(json.dumps(rows, indent=2))
+    return 0 if all(row["finite"] and math.isfinite(row["max_pose_difference"]) for row in rows) else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))
