@@ -310,3 +310,26 @@ def test_single_precision_closed_loop_tracks_like_double(sine):
         poses[precision] = np.array(trace)
     difference = np.max(np.abs(poses["single"] - poses["double"]))
     assert 0 < difference < 1e-5
+
+
+@pytest.mark.parametrize(("target", "precision"), [("cortex-m4", "single"), ("cortex-m4", "double"), ("cortex-m7", "single"),
+                                                   ("cortex-m7", "double"), ("cortex-m4-soft", "double")])
+def test_cortex_m_object_runs_under_qemu_arm(tmp_path, sine, compiled, compiled_single, recorded, target, precision):
+    """The Cortex-M object and newlib, run: qemu-arm's user mode executes the same Thumb-2 and FPU code
+    (tests/embedded/linux_user_arm.c maps newlib's system calls to Linux's)."""
+    _tool("arm-none-eabi-gcc", "gcc-arm-none-eabi")
+    _tool("qemu-arm", "qemu-user")
+    single = precision == "single"
+    exported = export_controller(sine, target, tmp_path, precision=precision, compiled=compiled_single if single else compiled)
+    records, double_commands = recorded
+    expected = _in_process_commands(sine, records, "single") if single else double_commands
+    build = ["arm-none-eabi-gcc", *TARGETS[target].cflags, "-DNFTSM_NO_CLOCK", "-nostartfiles", "--specs=nosys.specs",
+             str(HERE / "embedded" / "linux_user_arm.c")]
+    commands, singular, stdout = _replay(tmp_path, records, build, ["qemu-arm"], dtype=np.float32 if single else np.float64)
+    stack = int(re.search(r"stack_bytes (\d+)", stdout).group(1))
+    relative = np.abs(commands - expected).max() / np.abs(expected).max()
+    print(f"{target} {precision}: {np.count_nonzero(commands != expected)} of {commands.size} differ from the host, "
+          f"max relative {relative:.2g}, stack {stack} B, object {exported.object_bytes} B")
+    assert singular == 0 and 0 < stack < 16_384
+    # newlib's libm is not glibc's: last-place differences, kept at rounding size by the closed loop's state
+    assert relative < (1e-3 if single else 1e-10)

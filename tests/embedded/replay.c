@@ -5,7 +5,7 @@
  *           the controller's nftsm_real (float in a single-precision export)
  *   OUTPUT: n records of 2 nftsm_real (the commands), plus 1 int (singular flags seen)
  * With REPEAT > 0 it then times REPEAT more passes over the records and prints
- * "ns_per_step <value>" (host only: uses clock_gettime).  It always prints "stack_bytes <n>":
+ * "ns_per_step <value>" (uses clock_gettime; not built with -DNFTSM_NO_CLOCK).  It always prints "stack_bytes <n>":
  * the stack one step used, measured by painting the stack below the caller and counting the
  * bytes the step overwrote (libm's frames included). */
 #include <stdio.h>
@@ -63,7 +63,7 @@ int main(int argc, char **argv) {
         paint();
         one_step(c, records + 6 * (n > 1 ? 1 : 0), command);
         size_t after = untouched();
-        printf("stack_bytes %zu\n", before - after);
+        printf("stack_bytes %lu\n", (unsigned long)(before - after));
     }
     FILE *out = fopen(argv[2], "wb");
     if (!out) { perror(argv[2]); return 2; }
@@ -71,6 +71,7 @@ int main(int argc, char **argv) {
     fwrite(&singular, sizeof(int), 1, out);
     fclose(out);
     long repeat = argc > 3 ? atol(argv[3]) : 0;
+#ifndef NFTSM_NO_CLOCK
     if (repeat > 0) {
         nftsm_real sink = 0, command[2];
         struct timespec a, b;
@@ -88,6 +89,7 @@ int main(int argc, char **argv) {
         printf("ns_per_step %.3f\n", ns);
         if (sink == (nftsm_real)12345.678) printf(" ");  /* keep the loop */
     }
+#endif
     free(records);
     free(commands);
     return 0;
