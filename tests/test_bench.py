@@ -22,3 +22,32 @@ def test_batch_benchmark_reports_kernel_and_end_to_end_rates_per_size():
     assert report["threads"] >= 1
     for table in ("kernel_robot_steps_per_s", "kernel_robot_steps_per_s_per_core", "end_to_end_robot_steps_per_s"):
         assert all(0 < rate < float("inf") for rate in report[table].values()), table
+
+
+def test_target_table_judges_each_target_and_refuses_a_small_monte_carlo():
+    from nftsm.studies.bench import TARGETS, target_table
+
+    report = {"single_run": {"nftsm_ms": 12.0, "python_control_ratio": 400.0},
+              "batch": {"kernel_robot_steps_per_s_per_core": {"1000": 3.5e6}},
+              "monte_carlo": {"runs": 500, "in_process": {"seconds": 5.0, "peak_rss_gb": 0.3}}}
+    table = target_table(report)
+    assert set(table) == set(TARGETS)
+    assert table["single_run.nftsm_ms"]["met"] is False  # 12 ms against <= 10
+    assert table["single_run.python_control_ratio"]["met"] is True
+    assert table["batch.kernel_robot_steps_per_s_per_core.1000"]["met"] is True
+    assert table["fresh_process.cold_compile_s"] == {"target": "<= 60", "value": None, "met": None}  # not in the report
+    assert table["monte_carlo.in_process.seconds"]["met"] is None  # 500 runs do not judge a 10,000-run target
+    assert "measured at 500 runs" in table["monte_carlo.in_process.seconds"]["note"]
+    report["monte_carlo"]["runs"] = 10_000
+    assert target_table(report)["monte_carlo.in_process.seconds"]["met"] is True
+
+
+def test_fresh_process_and_monte_carlo_benchmarks_run_the_commands():
+    from nftsm.studies.bench import fresh_process, monte_carlo
+
+    fresh = fresh_process(repeat=1, cold=False)
+    assert set(fresh) == {"run_paper_sine_s"} and 0 < fresh["run_paper_sine_s"] < 120
+    carlo = monte_carlo(runs=4, workers=(None,))
+    assert carlo["runs"] == 4 and set(carlo) == {"runs", "in_process"}
+    measured = carlo["in_process"]
+    assert measured["seconds"] > 0 and measured["runs_per_s"] == 4 / measured["seconds"] and 0 < measured["peak_rss_gb"] < 24

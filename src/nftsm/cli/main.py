@@ -230,7 +230,7 @@ def stream(source: str, rate: float, port: int, every: int, wait: bool, loop: bo
 
 @main.command()
 @click.option("--json", "as_json", is_flag=True, help="Print a JSON object.")
-@click.option("--quick", is_flag=True, help="Fewer repeats and no N = 10000 batch.")
+@click.option("--quick", is_flag=True, help="Fewer repeats, no N = 10000 batch, no cold compile, and a 500-run Monte Carlo in process only.")
 def bench(as_json: bool, quick: bool) -> None:
     """Benchmark nftsm against solve_ivp and python-control on the same closed loop; batch throughput."""
     from nftsm.studies.bench import run_all
@@ -250,6 +250,18 @@ def bench(as_json: bool, quick: bool) -> None:
         per_core = batch["kernel_robot_steps_per_s_per_core"][n]
         click.echo(f"batch N={n}: kernel {rate / 1e6:.2f} M robot-steps/s ({per_core / 1e6:.2f} M per busy core), "
                    f"end to end {batch['end_to_end_robot_steps_per_s'][n] / 1e6:.2f} M")
+    fresh, carlo = report["fresh_process"], report["monte_carlo"]
+    click.echo(f"nftsm run paper-sine as a fresh process: {fresh['run_paper_sine_s']:.2f} s"
+               + (f"; cold compile {fresh['cold_compile_s']:.1f} s" if "cold_compile_s" in fresh else ""))
+    for mode in ("in_process", "workers_2"):
+        if mode in carlo:
+            click.echo(f"paper-monte-carlo, {carlo['runs']} runs, {mode.replace('_', ' ')}: {carlo[mode]['seconds']:.1f} s, "
+                       f"peak memory {carlo[mode]['peak_rss_gb']:.2f} GiB")
+    click.echo("targets:")
+    for path, row in report["targets"].items():
+        verdict = {True: "met", False: "NOT met", None: "not measured"}[row["met"]]
+        value = "-" if row["value"] is None else f"{row['value']:.4g}"
+        click.echo(f"  {path} {row['target']}: {value} ({verdict}{'; ' + row['note'] if 'note' in row else ''})")
 
 
 @main.command()

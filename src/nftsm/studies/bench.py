@@ -13,9 +13,14 @@ the comparison is of integration machinery, not of model code.
 from __future__ import annotations
 
 import functools
+import json
 import os
 import platform
+import subprocess
+import sys
+import tempfile
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -161,7 +166,122 @@ def batch_throughput(sizes=(1, 100, 1000, 10000), duration: float = 1.0) -> dict
             "end_to_end_robot_steps_per_s": end_to_end}
 
 
+def _python(code: str, env: dict | None = None, timeout: float = 3600) -> dict:
+    """Run ``code`` in a fresh Python process of this interpreter; it prints one JSON object, returned here."""
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=timeout,
+                          env={**os.environ, **(env or {})})
+    if done.returncode != 0:
+        raise RuntimeError(f"benchmark subprocess failed ({done.returncode}): {done.stderr.strip()[-2000:]}")
+    return json.loads(done.stdout.strip().splitlines()[-1])
+
+
+def fresh_process(repeat: int = 2, cold: bool = True) -> dict:
+    """``nftsm run paper-sine`` as a fresh process with the caches warm, and the kernel's cold compile.
+
+    ``run_paper_sine_s`` is the best of ``repeat`` runs of the whole command (interpreter start,
+    imports, cache load, the 20 s run, writing the folder) after one run that warms the caches;
+    ``cold_compile_s`` is a process whose numba cache is an empty folder (``NUMBA_CACHE_DIR``),
+    so every compiled function of a paper-sine run is compiled, plus the same run (only with ``cold``).
+    """
+    with tempfile.TemporaryDirectory(prefix="nftsm-bench-") as folder:
+        out = str(Path(folder) / "run")
+        command = [sys.executable, "-c", "from nftsm.cli.main import main; main()", "run", "paper-sine", "--out", out, "--overwrite"]
+        subprocess.run(command, check=True, capture_output=True)  # warm the caches
+        best = float("inf")
+        for _ in range(repeat):
+            started = time.perf_counter()
+            subprocess.run(command, check=True, capture_output=True)
+            best = min(best, time.perf_counter() - started)
+        out = {"run_paper_sine_s": best}
+        if cold:
+            cache = Path(folder) / "numba-cache"
+            started = time.perf_counter()
+            subprocess.run(command, check=True, capture_output=True, env={**os.environ, "NUMBA_CACHE_DIR": str(cache)})
+            out["cold_compile_s"] = time.perf_counter() - started
+    return out
+
+
+_SWEEP = """
+import json, resource, time
+from nftsm.cli.main import main
+started = time.perf_counter()
+main({arguments!r}, standalone_mode=False)
+elapsed = time.perf_counter() - started
+own = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20
+children = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 2**20
+print(json.dumps({{"seconds": elapsed, "peak_rss_gb": own, "peak_worker_rss_gb": children}}))
+"""
+
+
+def monte_carlo(runs: int = 10_000, workers: tuple[int | None, ...] = (None, 2)) -> dict:
+    """The shipped ``paper-monte-carlo`` sweep of ``runs`` runs, in process and on ``workers`` Dask workers.
+
+    Each is a fresh process running ``nftsm sweep paper-monte-carlo --limit runs --no-figures
+    --quiet`` (caches warm: a 20-run sweep first). Reported per mode: wall time of the sweep
+    command inside that process, runs per second, the process's peak resident memory
+    (``peak_rss_gb``, GiB) and the largest of its finished child processes (the Dask workers).
+    """
+    out: dict = {"runs": runs}
+    with tempfile.TemporaryDirectory(prefix="nftsm-bench-") as folder:
+        warm = ["sweep", "paper-monte-carlo", "--limit", "20", "--out", str(Path(folder) / "warm"), "--no-figures", "--quiet"]
+        _python(_SWEEP.format(arguments=warm))
+        for count in workers:
+            name = "in_process" if count is None else f"workers_{count}"
+            arguments = ["sweep", "paper-monte-carlo", "--limit", str(runs), "--out", str(Path(folder) / name),
+                         "--no-figures", "--quiet", *(["--workers", str(count)] if count else [])]
+            measured = _python(_SWEEP.format(arguments=arguments))
+            out[name] = {**measured, "runs_per_s": runs / measured["seconds"]}
+    return out
+
+
+#: The targets of the scale work (docs/performance.md, "Benchmark keys"): a JSON path of the
+#: report, the bound and whether the measured value must be at most (``"<="``) or at least it.
+TARGETS = {
+    "single_run.nftsm_ms": ("<=", 10.0),
+    "batch.kernel_robot_steps_per_s_per_core.1000": (">=", 3e6),
+    "batch.end_to_end_robot_steps_per_s.2000": (">=", 2e6),
+    "monte_carlo.in_process.seconds": ("<=", 60.0),
+    "monte_carlo.workers_2.seconds": ("<=", 60.0),
+    "monte_carlo.in_process.peak_rss_gb": ("<=", 0.5),
+    "single_run.python_control_ratio": (">=", 100.0),
+    "fresh_process.run_paper_sine_s": ("<=", 1.5),
+    "fresh_process.cold_compile_s": ("<=", 60.0),
+}
+MONTE_CARLO_TARGET_RUNS = 10_000
+
+
+def _lookup(report: dict, path: str):
+    value = report
+    for key in path.split("."):
+        if not isinstance(value, dict) or key not in value:
+            return None
+        value = value[key]
+    return value
+
+
+def target_table(report: dict) -> dict:
+    """Each of :data:`TARGETS` with the measured value and whether it is met (``None``: not measured as the target states)."""
+    table = {}
+    for path, (direction, bound) in TARGETS.items():
+        value = _lookup(report, path)
+        if path.startswith("monte_carlo.") and _lookup(report, "monte_carlo.runs") != MONTE_CARLO_TARGET_RUNS:
+            note = f"measured at {_lookup(report, 'monte_carlo.runs')} runs; the target is at {MONTE_CARLO_TARGET_RUNS}"
+            table[path] = {"target": f"{direction} {bound:g}", "value": value, "met": None, "note": note}
+            continue
+        met = None if value is None else (value <= bound if direction == "<=" else value >= bound)
+        table[path] = {"target": f"{direction} {bound:g}", "value": value, "met": met}
+    return table
+
+
 def run_all(quick: bool = False) -> dict:
-    """Every benchmark, with the machine description."""
-    sizes = (1, 100, 1000) if quick else (1, 100, 1000, 10000)
-    return {"machine": machine(), "single_run": single_run(repeat=3 if quick else 5), "batch": batch_throughput(sizes)}
+    """Every benchmark, with the machine description and the targets' table.
+
+    ``quick``: fewer repeats, batches of N <= 2000, no cold compile, the Monte Carlo sweep at
+    500 runs instead of 10,000 and in process only (its targets are then reported as not measured).
+    """
+    sizes = (1, 100, 1000, 2000) if quick else (1, 100, 1000, 2000, 10000)
+    report = {"machine": machine(), "single_run": single_run(repeat=3 if quick else 5), "batch": batch_throughput(sizes),
+              "fresh_process": fresh_process(repeat=1 if quick else 3, cold=not quick),
+              "monte_carlo": monte_carlo(500, workers=(None,)) if quick else monte_carlo(MONTE_CARLO_TARGET_RUNS)}
+    report["targets"] = target_table(report)
+    return report
