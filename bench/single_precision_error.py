@@ -26,21 +26,9 @@ SCENARIOS = ("paper-sine", "paper-circle", "turtlebot3-sine")
 
 
 def closed_loop(scenario, precision: str):
-    """Commands, poses and reference positions of a sampled loop with the exported controller of ``precision``."""
-    step = in_process_controller(scenario, precision=precision)
-    plant = Plant.from_scenario(scenario)
-    state = plant.reset()
-    sample_time = scenario.simulation.sample_time
-    n = round(scenario.simulation.duration / sample_time)
-    commands = np.zeros((n, 2))
-    poses = np.zeros((n, 3))
-    for k in range(n):
-        t = k * sample_time
-        pose, speeds = plant.measure(state)
-        poses[k] = pose
-        commands[k] = step(t, pose, speeds)
-        state = plant.advance(state, commands[k], t, sample_time)
-    return commands, poses
+    """Commands and poses of a sampled loop with the exported controller of ``precision``."""
+    records, commands = Plant.from_scenario(scenario).run_sampled(in_process_controller(scenario, precision=precision))
+    return commands, records[:, 1:4]
 
 
 def compare(name: str) -> dict:

@@ -62,6 +62,19 @@ def test_loop_records_match_the_simulated_trace_at_samples():
     assert np.max(np.abs(raw - result.signals["tau1_cmd"][:-1:every])) <= 1e-12
 
 
+def test_run_sampled_is_the_sampled_simulation_at_its_samples():
+    """Plant.run_sampled(Controller.step): the measured states and the inputs are simulate's at every sample."""
+    scenario = nftsm.load_scenario("paper-sine", {**SAMPLED, **CASES["disturbed-noisy-delayed-limited"], "simulation.duration": 2.0})
+    result = nftsm.simulate(scenario)
+    records, inputs = Plant.from_scenario(scenario).run_sampled(Controller.from_scenario(scenario).step)
+    every = scenario.simulation.sample_every
+    assert records.shape == (1000, 6) and inputs.shape == (1000, 2)
+    assert np.array_equal(records[:, 0], result.signals["t"][:-1:every])
+    for column, name in enumerate(("x", "y", "theta", "v", "w"), start=1):
+        assert np.array_equal(records[:, column], result.signals[name][:-1:every]), name
+    assert np.array_equal(inputs, np.column_stack([result.signals["tau1"][:-1:every], result.signals["tau2"][:-1:every]]))
+
+
 def test_delay_holds_zero_torque_then_releases_the_first_command():
     scenario = nftsm.load_scenario("paper-sine", {**SAMPLED, "simulation.delay": 0.003})
     controller = Controller.from_scenario(scenario)

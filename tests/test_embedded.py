@@ -51,22 +51,11 @@ def compiled(sine):
 
 def _python_run(scenario, output="torque"):
     """Measured (t, pose, speeds) records of a 20 s Controller + Plant loop and the commands."""
-    controller = Controller.from_scenario(scenario, output=output)
-    torque = Controller.from_scenario(scenario)  # the loop is closed by the torques
-    plant = Plant.from_scenario(scenario)
-    state = plant.reset()
-    sample_time = scenario.simulation.sample_time
-    n = round(scenario.simulation.duration / sample_time)
-    records = np.zeros((n, 6))
-    commands = np.zeros((n, 2))
-    for k in range(n):
-        t = k * sample_time
-        pose, speeds = plant.measure(state)
-        records[k] = (t, *pose, *speeds)
-        commands[k] = controller.step(t, pose, speeds)
-        u = commands[k] if output == "torque" else torque.step(t, pose, speeds)
-        state = plant.advance(state, u, t, sample_time)
-    return records, commands
+    records, torques = Plant.from_scenario(scenario).run_sampled(Controller.from_scenario(scenario).step)
+    if output == "torque":
+        return records, torques
+    controller = Controller.from_scenario(scenario, output=output)  # sees the loop the torques closed
+    return records, np.array([controller.step(r[0], r[1:4], r[4:6]) for r in records])
 
 
 @pytest.fixture(scope="module")
@@ -296,18 +285,8 @@ def test_single_precision_cortex_m4_has_no_double_arithmetic(tmp_path, sine, com
 def test_single_precision_closed_loop_tracks_like_double(sine):
     """A float32 controller on the double plant: 5 s of paper-sine, pose within 1e-5 of the double loop."""
     scenario = sine.with_overrides({"simulation.duration": 5.0})
-    poses = {}
-    for precision in ("double", "single"):
-        step = in_process_controller(scenario, precision=precision)
-        plant = Plant.from_scenario(scenario)
-        state = plant.reset()
-        trace = []
-        for k in range(round(5.0 / scenario.simulation.sample_time)):
-            t = k * scenario.simulation.sample_time
-            pose, speeds = plant.measure(state)
-            trace.append(pose)
-            state = plant.advance(state, np.array(step(t, pose, speeds), dtype=float), t, scenario.simulation.sample_time)
-        poses[precision] = np.array(trace)
+    poses = {precision: Plant.from_scenario(scenario).run_sampled(in_process_controller(scenario, precision=precision))[0][:, 1:4]
+             for precision in ("double", "single")}
     difference = np.max(np.abs(poses["single"] - poses["double"]))
     assert 0 < difference < 1e-5
 

@@ -393,5 +393,41 @@ class Plant:
         x, y, theta, v, w = measure(self._check_state(state), self._params)
         return np.array((x, y, theta)), np.array((v, w))
 
+    def run_sampled(self, step, duration: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Close the loop with ``step`` as the digital controller, from :meth:`reset`.
+
+        Every ``simulation.sample_time`` seconds the plant is measured, ``step(t, pose, speeds)``
+        gives the input and the plant advances with it held until the next sample, as the loop
+        around :class:`Controller` in ``simulate``'s sampled mode. ``step`` may be
+        :meth:`Controller.step` or any controller: one in C through ``ctypes``, one of another
+        precision (:func:`nftsm.embedded.compile.in_process_controller`), your own.
+
+        Parameters
+        ----------
+        step : callable
+            ``step(t, pose, speeds) -> (u1, u2)``.
+        duration : float, optional
+            Seconds to run (default ``simulation.duration``), a whole number of samples.
+
+        Returns
+        -------
+        tuple of numpy.ndarray
+            ``records`` of shape ``(n, 6)``: ``t, x, y, theta, v, w`` measured at each sample,
+            and ``inputs`` of shape ``(n, 2)``: what ``step`` returned.
+        """
+        sample_time = self.scenario.simulation.sample_time
+        duration = self.scenario.simulation.duration if duration is None else duration
+        n = round(duration / sample_time)
+        records = np.zeros((n, 6))
+        inputs = np.zeros((n, 2))
+        state = self.reset()
+        for k in range(n):
+            t = k * sample_time
+            pose, speeds = self.measure(state)
+            records[k] = (t, *pose, *speeds)
+            inputs[k] = step(t, pose, speeds)
+            state = self.advance(state, inputs[k], t, sample_time)
+        return records, inputs
+
 
 __all__ = ["Controller", "Plant", "Signals", "MEMORY"]
