@@ -171,3 +171,25 @@ def test_the_paper_metrics_table_is_the_same_at_four_digits_but_for_rounding_lev
                 assert b[column] == pytest.approx(value, rel=0.02), (a["run"], column)
             else:
                 assert f"{value:.4g}" == f"{b[column]:.4g}", (a["reading"], a["disturbance"], a["run"], column)
+
+
+def test_the_exported_controller_under_fast_uses_fastmath_in_double_and_float32_libm_in_single():
+    """In single precision (the embedded export) fastmath, written for float64, is not used: a
+    'fast' scenario's float32 controller equals the 'libm' one bit for bit. In double precision
+    the in-process exported controller follows the mode."""
+    from nftsm.embedded.compile import in_process_controller
+
+    sampled = {"simulation.control": "sampled", "simulation.duration": 1.0}
+    scenarios = {math: nftsm.load_scenario("paper-sine", {**sampled, "simulation.math": math}) for math in ("libm", "fast")}
+    rng = np.random.default_rng(5)
+    poses = rng.normal(0.0, 3.0, (500, 3))  # headings of a few rad: fastmath's sincos differs from libm's by an ulp at some
+    speeds = rng.normal(0.5, 0.5, (500, 2))
+
+    def commands(math, precision):
+        step = in_process_controller(scenarios[math], precision=precision)
+        return np.array([step(0.001 * k, poses[k], speeds[k]) for k in range(500)])
+
+    np.testing.assert_array_equal(commands("fast", "single"), commands("libm", "single"))
+    double_libm, double_fast = commands("libm", "double"), commands("fast", "double")
+    assert not np.array_equal(double_fast, double_libm)
+    np.testing.assert_allclose(double_fast, double_libm, rtol=0.0, atol=1e-12 * np.max(np.abs(double_libm)))

@@ -20,8 +20,8 @@ from __future__ import annotations
 
 import math
 
-from nftsm.kernel import fastmath
 from nftsm.kernel.jit import compiled
+from nftsm.kernel.mathmode import mode_exp
 
 GAUSSIAN = 0
 LITERAL = 1
@@ -34,16 +34,15 @@ def rbf_activation(x: float, centre: float, width: float, kernel: int, fast: boo
     r"""One basis function :math:`h_{ij}` of eq (21) for a scalar input (module kernels).
 
     ``fast`` takes the exponential from :func:`nftsm.kernel.fastmath.exp` (within 1 ulp, no
-    call, so a loop over nodes vectorises) instead of the C library's.
+    call, so a loop over nodes vectorises) instead of the C library's
+    (:func:`nftsm.kernel.mathmode.mode_exp`).
     """
     d = x - centre
     if kernel == LITERAL:
         argument = -abs(d) / (2.0 * width * width)
     else:
         argument = -(d * d) / (2.0 * width * width)
-    if fast:
-        return fastmath.exp(argument)
-    return math.exp(argument)
+    return mode_exp(argument, fast)
 
 
 @compiled

@@ -27,9 +27,9 @@ from nftsm.dynamics.robot import (
     speed_acceleration,
     torque_for_acceleration,
 )
-from nftsm.kernel import fastmath
 from nftsm.kernel import layout as L
 from nftsm.kernel.jit import compiled
+from nftsm.kernel.mathmode import mode_sincos
 from nftsm.kernel.precision import standard_normal_like
 
 
@@ -48,11 +48,10 @@ def reference_at(t, params):
 @compiled
 def heading_trig(theta, params):
     """``(cos theta, sin theta)`` by the scenario's maths: the C library's, or
-    :func:`nftsm.kernel.fastmath.sincos` (one range reduction, no call) under ``simulation.math = "fast"``."""
-    if params[L.P_MATH] == L.MATH_FAST:
-        sin_theta, cos_theta = fastmath.sincos(theta)
-        return cos_theta, sin_theta
-    return math.cos(theta), math.sin(theta)
+    :func:`nftsm.kernel.fastmath.sincos` (one range reduction, no call) under ``simulation.math = "fast"``
+    (:func:`nftsm.kernel.mathmode.mode_sincos`)."""
+    sin_theta, cos_theta = mode_sincos(theta, params[L.P_MATH] == L.MATH_FAST)
+    return cos_theta, sin_theta
 
 
 @compiled
