@@ -51,3 +51,33 @@ def test_fresh_process_and_monte_carlo_benchmarks_run_the_commands():
     assert carlo["runs"] == 4 and set(carlo) == {"runs", "in_process"}
     measured = carlo["in_process"]
     assert measured["seconds"] > 0 and measured["runs_per_s"] == 4 / measured["seconds"] and 0 < measured["peak_rss_gb"] < 24
+
+
+def test_scalar_floor_times_the_counted_mix():
+    from nftsm.studies.bench import PAPER_SINE_CALLS_PER_STEP, scalar_floor
+
+    floor = scalar_floor(steps=2000, repeat=1)
+    assert floor["calls_per_step"] == PAPER_SINE_CALLS_PER_STEP
+    assert floor["floor_ms"] > 0 and 0.1 < floor["ns_per_call"] < 1000
+    assert scalar_floor(steps=2000, repeat=1, calls={"exp": 1})["calls_per_step"] == {"exp": 1}
+
+
+def test_the_floors_call_mix_is_what_the_kernel_calls(tmp_path):
+    """Recount the kernel's libm calls (bench/count_transcendentals.py: C wrappers in LD_PRELOAD)."""
+    import json
+    import shutil
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    import pytest
+
+    from nftsm.studies.bench import PAPER_SINE_CALLS_PER_STEP
+
+    if shutil.which("cc") is None:
+        pytest.skip("no C compiler (cc): install Debian's gcc (.ci/run does)")
+    script = Path(__file__).resolve().parents[1] / "bench" / "count_transcendentals.py"
+    done = subprocess.run([sys.executable, str(script), "--seconds", "0.5"], capture_output=True, text=True, check=True)
+    counted = json.loads(done.stdout.strip().splitlines()[-1])["calls_per_step"]
+    # the record at the last step adds one call per 500 steps to the per-record functions
+    assert {name: round(value) for name, value in counted.items()} == PAPER_SINE_CALLS_PER_STEP

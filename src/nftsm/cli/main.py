@@ -246,6 +246,9 @@ def bench(as_json: bool, quick: bool) -> None:
         if f"{peer}_ms" in single:
             click.echo(f"  {peer}: {single[peer + '_ms']:.0f} ms = {single[peer + '_ratio']:.0f}x nftsm; final difference "
                        f"pose {single[peer + '_final_pose_difference']:.2g}, speeds {single[peer + '_final_speed_difference']:.2g}")
+    floor = report["scalar_floor"]
+    click.echo(f"  scalar floor: the run's {sum(floor['calls_per_step'].values())} libm calls per step alone take "
+               f"{floor['floor_ms']:.1f} ms ({floor['ns_per_call']:.1f} ns a call); the kernel is {single['kernel_over_floor']:.2f}x that")
     for n, rate in batch["kernel_robot_steps_per_s"].items():
         per_core = batch["kernel_robot_steps_per_s_per_core"][n]
         click.echo(f"batch N={n}: kernel {rate / 1e6:.2f} M robot-steps/s ({per_core / 1e6:.2f} M per busy core), "

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import functools
 import json
+import math
 import os
 import platform
 import subprocess
@@ -23,6 +24,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from numba import njit
 
 from nftsm.kernel import layout as L
 
@@ -234,6 +236,53 @@ def monte_carlo(runs: int = 10_000, workers: tuple[int | None, ...] = (None, 2))
     return out
 
 
+#: libm calls per RK4 step of the 20 s paper-sine run under ``simulation.math = "libm"`` (4
+#: right-hand sides, the reference at 2 new times, one record): counted by
+#: ``bench/count_transcendentals.py`` (wrappers of the C library's functions in ``LD_PRELOAD``);
+#: ``tests/test_bench.py`` recounts them, so this table cannot drift from the kernel.
+PAPER_SINE_CALLS_PER_STEP = {"sincos": 11, "cos": 1, "exp": 40, "pow": 16, "atan2": 2}
+
+
+@njit(cache=True, error_model="numpy")
+def _libm_mix(steps, sincos, cos, exp, power, atan2):
+    """Call the C library's functions ``steps`` times in the given numbers per step; their sum.
+
+    The arguments move with the step and the call's place (so nothing is hoisted or merged
+    across calls) but do not depend on earlier results, so the calls may overlap as far as the
+    CPU allows: a floor, not a latency chain. ``sin`` and ``cos`` of one argument become one
+    ``sincos`` call (as in the kernel).
+    """
+    total = 0.0
+    for k in range(steps):
+        x = 1e-6 * k
+        for j in range(sincos):
+            a = x + 0.1 * j
+            total += math.sin(a) + math.cos(a)
+        for j in range(cos):
+            total += math.cos(x + 0.3 * j + 0.05)
+        for j in range(exp):
+            total += math.exp(-(x + 0.01 * j))
+        for j in range(power):
+            total += math.pow(0.2 + x + 0.01 * j, 0.7142857142857143)
+        for j in range(atan2):
+            total += math.atan2(0.5 + x, 1.0 + 0.1 * j)
+    return total
+
+
+def scalar_floor(steps: int = 20_000, repeat: int = 5, calls: dict | None = None) -> dict:
+    """Time of the libm calls alone of ``steps`` RK4 steps of paper-sine (:data:`PAPER_SINE_CALLS_PER_STEP`).
+
+    The best of ``repeat`` calls of :func:`_libm_mix`, in this process. For the 20 s run
+    (20,000 steps) it is the time no kernel making these calls, one robot at a time, can beat
+    on this machine; the kernel's time over it is ``single_run.kernel_over_floor``.
+    """
+    calls = PAPER_SINE_CALLS_PER_STEP if calls is None else calls
+    arguments = (calls.get("sincos", 0), calls.get("cos", 0), calls.get("exp", 0), calls.get("pow", 0), calls.get("atan2", 0))
+    _libm_mix(1, *arguments)  # compile or load the cache
+    seconds = _best(lambda: _libm_mix(steps, *arguments), repeat)
+    return {"steps": steps, "calls_per_step": dict(calls), "floor_ms": seconds * 1e3, "ns_per_call": seconds * 1e9 / (steps * sum(calls.values()))}
+
+
 #: The targets of the scale work (docs/performance.md, "Benchmark keys"): a JSON path of the
 #: report, the bound and whether the measured value must be at most (``"<="``) or at least it.
 TARGETS = {
@@ -280,8 +329,11 @@ def run_all(quick: bool = False) -> dict:
     500 runs instead of 10,000 and in process only (its targets are then reported as not measured).
     """
     sizes = (1, 100, 1000, 2000) if quick else (1, 100, 1000, 2000, 10000)
-    report = {"machine": machine(), "single_run": single_run(repeat=3 if quick else 5), "batch": batch_throughput(sizes),
+    floor = scalar_floor(repeat=3 if quick else 5)
+    report = {"machine": machine(), "single_run": single_run(repeat=3 if quick else 5), "scalar_floor": floor,
+              "batch": batch_throughput(sizes),
               "fresh_process": fresh_process(repeat=1 if quick else 3, cold=not quick),
               "monte_carlo": monte_carlo(500, workers=(None,)) if quick else monte_carlo(MONTE_CARLO_TARGET_RUNS)}
+    report["single_run"]["kernel_over_floor"] = report["single_run"]["nftsm_ms"] / floor["floor_ms"]
     report["targets"] = target_table(report)
     return report
