@@ -3,6 +3,10 @@
 Integrals use the trapezoidal rule on the result's grid. The chattering index is the total
 variation of a torque per second of simulated time, measured on a stated common grid so that
 runs with different steps compare (docs/paper-decisions.md#d16: compare it under sampled control).
+
+Every metric is defined once, as a per-sample update of :mod:`nftsm.kernel.online_metrics`:
+these functions feed a series through it, and the kernel feeds its samples as it integrates
+(:func:`nftsm.simulation.batch.simulate_metrics`), so the two agree bit for bit.
 """
 
 from __future__ import annotations
@@ -11,11 +15,9 @@ import math
 
 import numpy as np
 
+from nftsm.kernel import online_metrics as M
 from nftsm.kernel.jit import compiled
-
-POSE_ERRORS = ("x_e", "y_e", "theta_e")
-SPEED_ERRORS = ("e1", "e2")
-TORQUES = ("tau1", "tau2")
+from nftsm.kernel.online_metrics import POSE_ERRORS, SPEED_ERRORS, TORQUES
 
 
 def _series(**named) -> list[np.ndarray]:
@@ -40,24 +42,17 @@ def error_integrals(t: np.ndarray, error: np.ndarray) -> tuple[float, float, flo
     return _error_integrals(*_series(t=t, error=error))
 
 
-@compiled
 def _error_integrals(t, error):
-    if t.shape[0] == 0:
-        return 0.0, 0.0, 0.0, math.nan
-    absolute = 0.0
-    squared = 0.0
-    timed = 0.0
-    total_sq = error[0] * error[0]
-    for k in range(1, t.shape[0]):
-        h = 0.5 * (t[k] - t[k - 1])
-        a0 = abs(error[k - 1])
-        a1 = abs(error[k])
-        sq = error[k] * error[k]
-        absolute += h * (a0 + a1)
-        squared += h * (a0 * a0 + sq)
-        timed += h * (t[k - 1] * a0 + t[k] * a1)
-        total_sq += sq
-    return absolute, squared, timed, math.sqrt(total_sq / t.shape[0])
+    acc = np.empty(M.INTEGRAL_SLOTS)
+    _feed_integrals(t, error, acc)
+    return M.integrals_finish(acc, 0)
+
+
+@compiled
+def _feed_integrals(t, error, acc):
+    M.integrals_start(acc, 0)
+    for k in range(t.shape[0]):
+        M.integrals_update(acc, 0, t[k], error[k])
 
 
 def iae(t: np.ndarray, error: np.ndarray) -> float:
@@ -81,12 +76,10 @@ def rms(error: np.ndarray) -> float:
     return _error_integrals(np.zeros(error.shape[0]), error)[3]
 
 
-@compiled
-def _last_outside(error, tolerance):
-    for k in range(error.shape[0] - 1, -1, -1):
-        if not abs(error[k]) < tolerance:
-            return k
-    return -1
+def _check_tolerance(tolerance: float, name: str = "tolerance") -> float:
+    if not tolerance > 0:
+        raise ValueError(f"{name} must be > 0; got {tolerance!r}")
+    return float(tolerance)
 
 
 def settle_time(t: np.ndarray, error: np.ndarray, tolerance: float) -> float:
@@ -95,26 +88,32 @@ def settle_time(t: np.ndarray, error: np.ndarray, tolerance: float) -> float:
     Returns ``t[0]`` when the error is inside the band throughout. A NaN sample is not inside
     the band: the error has not settled before it.
     """
-    if not tolerance > 0:
-        raise ValueError(f"tolerance must be > 0; got {tolerance!r}")
+    tolerance = _check_tolerance(tolerance)
     t, error = _series(t=t, error=error)
-    last = _last_outside(error, float(tolerance))
-    if last < 0:
-        return float(t[0])
-    return float(t[last + 1]) if last + 1 < t.size else math.nan
+    acc = np.empty(M.SETTLE_SLOTS)
+    return _feed_settle(t, error, tolerance, acc)
 
 
 @compiled
-def _effort(t, tau1, tau2):
-    total = 0.0
-    for k in range(1, t.shape[0]):
-        total += 0.5 * (t[k] - t[k - 1]) * (tau1[k - 1] ** 2 + tau2[k - 1] ** 2 + tau1[k] ** 2 + tau2[k] ** 2)
-    return total
+def _feed_settle(t, error, tolerance, acc):
+    M.settle_start(acc, 0, tolerance)
+    for k in range(t.shape[0]):
+        M.settle_update(acc, 0, t[k], error[k])
+    return M.settle_finish(acc, 0)
 
 
 def control_effort(t: np.ndarray, tau1: np.ndarray, tau2: np.ndarray) -> float:
     r"""Control effort :math:`\int (\tau_1^2 + \tau_2^2)\,dt` (N^2 m^2 s), trapezoidal rule."""
-    return _effort(*_series(t=t, tau1=tau1, tau2=tau2))
+    t, tau1, tau2 = _series(t=t, tau1=tau1, tau2=tau2)
+    return _feed_effort(t, tau1, tau2, np.empty(M.EFFORT_SLOTS))
+
+
+@compiled
+def _feed_effort(t, tau1, tau2, acc):
+    M.effort_start(acc, 0)
+    for k in range(t.shape[0]):
+        M.effort_update(acc, 0, t[k], tau1[k], tau2[k])
+    return M.effort_finish(acc, 0)
 
 
 def chattering_stride(dt: float, grid_step: float) -> int:
@@ -129,21 +128,28 @@ def chattering_stride(dt: float, grid_step: float) -> int:
     return max(1, math.ceil(ratio - 1e-6 * ratio))
 
 
+def _stride_of(t: np.ndarray, grid_step: float) -> int:
+    """:func:`chattering_stride` of the uniform grid ``t`` (1 for fewer than two samples: no grid step to measure)."""
+    return chattering_stride(float(t[1] - t[0]), grid_step) if t.size >= 2 else 1
+
+
 def resample_step(t: np.ndarray, grid_step: float) -> np.ndarray:
     """Indices of ``t`` on the chattering grid ``0, k dt, 2 k dt, ...`` with ``k`` from
     :func:`chattering_stride`: ``grid_step`` itself when it is a whole multiple of the (uniform)
     step ``dt`` of ``t``, else the next multiple of ``dt`` above it (``dt`` when ``dt > grid_step``).
     No value is interpolated (interpolation would smooth away the chattering being measured)."""
-    if t.size < 2:
-        return np.arange(t.size)
-    return np.arange(0, t.size, chattering_stride(float(t[1] - t[0]), grid_step))
+    return np.arange(0, t.size, _stride_of(t, grid_step))
 
 
 def chattering_grid_step(t: np.ndarray, grid_step: float = 1e-3) -> float:
     """The grid step (s) :func:`chattering_index` actually uses on the time grid ``t``."""
-    if t.size < 2:
+    return uniform_grid_step(float(t[1] - t[0]) if t.size >= 2 else math.nan, t.size, grid_step)
+
+
+def uniform_grid_step(dt: float, samples: int, grid_step: float = 1e-3) -> float:
+    """:func:`chattering_grid_step` of a uniform grid of ``samples`` samples ``dt`` apart (``grid_step`` for fewer than two)."""
+    if samples < 2:
         return float(grid_step)
-    dt = float(t[1] - t[0])
     return chattering_stride(dt, grid_step) * dt
 
 
@@ -168,43 +174,73 @@ def chattering_index(t: np.ndarray, signal: np.ndarray, grid_step: float = 1e-3)
         Units of the signal per second; NaN for a run shorter than one grid step.
     """
     t, signal = _series(t=t, signal=signal)
-    index = resample_step(t, grid_step)
-    if index.size < 2:  # shorter than one grid step: no variation to measure
-        return math.nan
-    duration = float(t[index[-1]] - t[index[0]])
-    return _total_variation(signal, int(index[1] - index[0])) / duration
+    return _feed_variation(t, signal, float(_stride_of(t, grid_step)), np.empty(M.VARIATION_SLOTS))
 
 
 @compiled
-def _total_variation(signal, stride):
-    total = 0.0
-    for k in range(stride, signal.shape[0], stride):
-        total += abs(signal[k] - signal[k - stride])
-    return total
+def _feed_variation(t, signal, stride, acc):
+    M.variation_start(acc, 0, stride)
+    for k in range(t.shape[0]):
+        M.variation_update(acc, 0, t[k], signal[k])
+    return M.variation_finish(acc, 0)
 
 
-def residual(t: np.ndarray, error: np.ndarray, fraction: float = 0.5) -> float:
+def residual(t: np.ndarray, error: np.ndarray, fraction: float = M.TAIL_FRACTION) -> float:
     """RMS of ``error`` over the last ``fraction`` of the run (steady-state size)."""
     t, error = _series(t=t, error=error)
     if t.size == 0:
         return math.nan
-    start = t[0] + (1.0 - fraction) * (t[-1] - t[0])
-    return _tail_rms(t, error, start)
+    return _feed_tail(t, error, M.tail_start_time(t[0], t[-1], fraction), np.empty(M.TAIL_SLOTS))
 
 
 @compiled
-def _tail_rms(t, error, start):
-    total = 0.0
-    count = 0
+def _feed_tail(t, error, start, acc):
+    M.tail_start(acc, 0, start)
     for k in range(t.shape[0]):
-        if t[k] >= start:
-            total += error[k] * error[k]
-            count += 1
-    return math.sqrt(total / count) if count else math.nan
+        M.tail_update(acc, 0, t[k], error[k])
+    return M.tail_finish(acc, 0)
+
+
+def run_settings(dt: float, t0: float, t_end: float, pose_tolerance: float = 1e-2, speed_tolerance: float = 1e-3,
+                 chattering_grid: float = 1e-3, samples: int = 2) -> tuple[float, float, float, float]:
+    """The settings of a run's metric accumulator (:func:`nftsm.kernel.online_metrics.run_start`).
+
+    Parameters
+    ----------
+    dt : float
+        The run's uniform time step (s).
+    t0, t_end : float
+        Its first and last sample times (s), known before the run.
+    pose_tolerance, speed_tolerance, chattering_grid : float
+        As :func:`summary_metrics`.
+    samples : int
+        Its number of samples (a chattering grid needs two).
+
+    Returns
+    -------
+    tuple of float
+        ``(pose_tolerance, speed_tolerance, stride, tail_start)``: the bands, the chattering
+        stride (:func:`chattering_stride`) and the first time of the residual's tail.
+    """
+    stride = chattering_stride(dt, chattering_grid) if samples >= 2 else 1
+    return (_check_tolerance(pose_tolerance, "pose_tolerance"), _check_tolerance(speed_tolerance, "speed_tolerance"),
+            float(stride), M.tail_start_time(t0, t_end, M.TAIL_FRACTION))
+
+
+def metrics_dict(values: np.ndarray, grid_s: float, pose_tolerance: float, speed_tolerance: float) -> dict[str, float]:
+    """The dict of :func:`summary_metrics` from the values of :func:`nftsm.kernel.online_metrics.run_finish`."""
+    out = dict(zip(M.RUN_METRIC_NAMES, values.tolist()))
+    out["chattering_grid_s"] = grid_s
+    out["pose_tolerance"] = pose_tolerance
+    out["speed_tolerance"] = speed_tolerance
+    return out
 
 
 def summary_metrics(result, pose_tolerance: float = 1e-2, speed_tolerance: float = 1e-3, chattering_grid: float = 1e-3) -> dict[str, float]:
     """All scalar metrics of a run, as a flat dict (keys like ``iae_x_e``, ``settle_e1``).
+
+    The run's samples go once through the accumulator of :mod:`nftsm.kernel.online_metrics`,
+    the one the kernel updates as it integrates.
 
     Parameters
     ----------
@@ -218,20 +254,14 @@ def summary_metrics(result, pose_tolerance: float = 1e-2, speed_tolerance: float
         the result's dt when dt does not divide it, see :func:`chattering_index`) is stored as
         ``chattering_grid_s``.
     """
-    t = result.t
-    out: dict[str, float] = {}
-    for name in POSE_ERRORS + SPEED_ERRORS:
-        error = result[name]
-        out[f"iae_{name}"], out[f"ise_{name}"], out[f"itae_{name}"], out[f"rms_{name}"] = error_integrals(t, error)
-        out[f"residual_{name}"] = residual(t, error)
-        tolerance = pose_tolerance if name in POSE_ERRORS else speed_tolerance
-        out[f"settle_{name}"] = settle_time(t, error, tolerance)
-    for name in TORQUES:
-        out[f"max_abs_{name}"] = float(np.max(np.abs(result[name])))
-        out[f"chattering_{name}"] = chattering_index(t, result[name], chattering_grid)
-    out["max_abs_tau"] = max(out["max_abs_tau1"], out["max_abs_tau2"])
-    out["effort"] = control_effort(t, result["tau1"], result["tau2"])
-    out["chattering_grid_s"] = chattering_grid_step(t, chattering_grid)
-    out["pose_tolerance"] = pose_tolerance
-    out["speed_tolerance"] = speed_tolerance
-    return out
+    t = np.asarray(result.t, dtype=float)
+    columns = _series(t=t, **{name: result[name] for name in POSE_ERRORS + SPEED_ERRORS + TORQUES})
+    n = t.size
+    settings = run_settings(float(t[1] - t[0]) if n >= 2 else 1.0, float(t[0]) if n else math.nan,
+                            float(t[-1]) if n else math.nan, pose_tolerance, speed_tolerance, chattering_grid, n)
+    acc = np.empty(M.RUN_SLOTS)
+    M.run_start(acc, *settings)
+    M.run_feed(acc, *columns)
+    values = np.empty(M.RUN_METRICS)
+    M.run_finish(acc, values)
+    return metrics_dict(values, chattering_grid_step(t, chattering_grid), pose_tolerance, speed_tolerance)

@@ -28,6 +28,7 @@ from nftsm.kernel.closed_loop import (
 )
 from nftsm.kernel.component import M_COMMAND1, M_COMMAND2, MEMORY, controller_advance, controller_sample, plant_advance
 from nftsm.kernel.jit import compiled, compiled_allocating
+from nftsm.kernel.online_metrics import RUN_SLOTS, record_update, run_finish, run_start
 
 STATUS_OK = 0
 STATUS_NOT_FINITE = 1
@@ -45,6 +46,14 @@ def state_status(state, bound):
         if abs(value) > bound:
             status = STATUS_OUT_OF_BOUND
     return status
+
+
+@compiled_allocating
+def _fresh_work(params, n):
+    """The work arrays of a run of ``n`` states: ``(stages, signals, controller_rate, queue, memory)`` (:func:`_integrate`)."""
+    dim = L.PLANT_DIM_FULL if params[L.P_PLANT_KIND] == L.PLANT_FULL else L.PLANT_DIM_REDUCED
+    return (np.empty((5, n)), np.zeros((2, L.SIGNAL_BUFFER)), np.zeros(n - dim),
+            np.zeros((int(params[L.P_DELAY_SAMPLES]) + 1, 2)), np.zeros(MEMORY))
 
 
 @compiled_allocating
@@ -80,15 +89,43 @@ def rk4_trajectory(law, params, state0, n_steps, trace, weight_trace):
     state : numpy.ndarray
         That state.
     """
-    n = state0.shape[0]
     state = state0.copy()
-    stages = np.empty((5, n))
-    signals = np.zeros((2, L.SIGNAL_BUFFER))
-    dim = L.PLANT_DIM_FULL if params[L.P_PLANT_KIND] == L.PLANT_FULL else L.PLANT_DIM_REDUCED
-    controller_rate = np.zeros(n - dim)
-    queue = np.zeros((int(params[L.P_DELAY_SAMPLES]) + 1, 2))
-    memory = np.zeros(MEMORY)
+    stages, signals, controller_rate, queue, memory = _fresh_work(params, state0.shape[0])
     status, step = _integrate(law, params, state, n_steps, trace, weight_trace, stages, signals, controller_rate, queue, memory)
+    return status, step, state
+
+
+@compiled_allocating
+def rk4_metrics(law, params, state0, n_steps, settings, metrics_out):
+    """Integrate one robot as :func:`rk4_trajectory` does, keeping its metrics instead of a trace.
+
+    The same loop with the same work arrays, so the state evolves bit for bit as in
+    :func:`rk4_trajectory`; each grid time's record updates the accumulator of
+    :mod:`nftsm.kernel.online_metrics` instead of a trace row.
+
+    Parameters
+    ----------
+    law, params, state0, n_steps
+        As :func:`rk4_trajectory`.
+    settings : numpy.ndarray
+        ``(pose_tolerance, speed_tolerance, stride, tail_start)`` (:func:`nftsm.metrics.run_settings`).
+    metrics_out : numpy.ndarray
+        Shape ``(RUN_METRICS,)``, written with :func:`~nftsm.kernel.online_metrics.run_finish`
+        (meaningful only when ``status == 0``).
+
+    Returns
+    -------
+    status, step, state
+        As :func:`rk4_trajectory`.
+    """
+    state = state0.copy()
+    stages, signals, controller_rate, queue, memory = _fresh_work(params, state0.shape[0])
+    metrics = np.empty(RUN_SLOTS)
+    run_start(metrics, settings[0], settings[1], settings[2], settings[3])
+    no_trace = np.empty((0, 0))
+    status, step, u1, u2 = _advance_span(law, params, state, 0, n_steps + 1, n_steps, 0.0, 0.0, no_trace, no_trace, metrics,
+                                         stages, signals, controller_rate, queue, memory)
+    run_finish(metrics, metrics_out)
     return status, step, state
 
 
@@ -110,10 +147,7 @@ def rk4_span(law, params, state, first, count, n_steps, held, trace, weight_trac
 
 def span_work(params, state0) -> tuple:
     """Fresh work arrays of a run for :func:`rk4_span`, as :func:`rk4_trajectory` allocates them."""
-    n = state0.shape[0]
-    dim = L.PLANT_DIM_FULL if params[L.P_PLANT_KIND] == L.PLANT_FULL else L.PLANT_DIM_REDUCED
-    return (np.empty((5, n)), np.zeros((2, L.SIGNAL_BUFFER)), np.zeros(n - dim),
-            np.zeros((int(params[L.P_DELAY_SAMPLES]) + 1, 2)), np.zeros(MEMORY))
+    return _fresh_work(params, state0.shape[0])
 
 
 @compiled
@@ -153,6 +187,20 @@ def _integrate_span(law, params, state, first, count, n_steps, u1, u2, trace, we
     generator on this thread between spans). Returns ``(status, step, u1, u2)``, ``step`` the
     grid index of the last state handled (the bad one when ``status != 0``).
     """
+    return _advance_span(law, params, state, first, count, n_steps, u1, u2, trace, weight_trace, memory[:0], stages, signals,
+                         controller_rate, queue, memory)
+
+
+@compiled
+def _advance_span(law, params, state, first, count, n_steps, u1, u2, trace, weight_trace, metrics, stages, signals,
+                  controller_rate, queue, memory):
+    """The loop of :func:`_integrate_span`, keeping a trace, a metric accumulator or both.
+
+    Each grid time's record goes to row ``step - first`` of ``trace`` and ``weight_trace`` when
+    ``trace`` has rows, and into the accumulator ``metrics``
+    (:func:`nftsm.kernel.online_metrics.record_update`) when it has values; pass empty arrays
+    for what is not kept. The state's evolution is the same either way.
+    """
     dt = params[L.P_DT]
     sampled = params[L.P_CONTROL_SAMPLED] != 0.0
     sample_every = int(params[L.P_SAMPLE_EVERY])
@@ -174,6 +222,8 @@ def _integrate_span(law, params, state, first, count, n_steps, u1, u2, trace, we
     reference = reference_at(first * dt, params)
     tau_d = disturbance_at(first * dt, params)
     last = min(first + count, n_steps + 1) - 1
+    keep_trace = trace.shape[0] > 0
+    keep_metrics = metrics.shape[0] > 0
     for step in range(first, last + 1):
         row = step - first
         t = step * dt  # ``reference`` and ``tau_d`` are those of t (the previous step's end)
@@ -192,10 +242,13 @@ def _integrate_span(law, params, state, first, count, n_steps, u1, u2, trace, we
             if record[L.S_EVENT] != 0.0:
                 return STATUS_SINGULAR, step, u1, u2
             record_disturbance(tau_d, state[2], params, record)
-        for i in range(L.N_SIGNALS):
-            trace[row, i] = record[i]
-        for i in range(2 * nodes):
-            weight_trace[row, i] = state[dim + i]
+        if keep_trace:
+            for i in range(L.N_SIGNALS):
+                trace[row, i] = record[i]
+            for i in range(2 * nodes):
+                weight_trace[row, i] = state[dim + i]
+        if keep_metrics:
+            record_update(metrics, record)
         if step == n_steps:
             break
         if sampled:  # the controller's state after its sample, then the plant with the input held
@@ -265,6 +318,33 @@ def rk4_robots(law, params, states0, n_steps, traces, weight_traces, statuses, f
     """
     for i in prange(params.shape[0]):
         status, step, state = rk4_trajectory(law, params[i], states0[i], n_steps, traces[i], weight_traces[i])
+        statuses[i] = status
+        final_steps[i] = step
+        final_states[i, :] = state
+
+
+@njit(cache=True, parallel=True)
+def rk4_robots_metrics(law, params, states0, n_steps, settings, metrics_out, statuses, final_steps, final_states):
+    """Integrate ``N`` robots with :func:`rk4_metrics`: :func:`rk4_robots` keeping metrics, no traces.
+
+    Each robot's whole run is one ``prange`` iteration of the loop a single run calls, so its
+    state and metrics do not depend on the batch size, its place in the batch or the number of
+    threads (tested against :func:`simulate` and :func:`nftsm.metrics.summary_metrics`).
+
+    Parameters
+    ----------
+    law, params, states0, n_steps
+        As :func:`rk4_robots`.
+    settings : numpy.ndarray
+        Shape ``(N, 4)``: each robot's :func:`nftsm.metrics.run_settings`.
+    metrics_out : numpy.ndarray
+        Shape ``(N, RUN_METRICS)``, written with each robot's metrics
+        (:data:`nftsm.kernel.online_metrics.RUN_METRIC_NAMES`; meaningful where ``statuses == 0``).
+    statuses, final_steps, final_states
+        As :func:`rk4_robots`.
+    """
+    for i in prange(params.shape[0]):
+        status, step, state = rk4_metrics(law, params[i], states0[i], n_steps, settings[i], metrics_out[i])
         statuses[i] = status
         final_steps[i] = step
         final_states[i, :] = state

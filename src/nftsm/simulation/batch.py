@@ -1,16 +1,22 @@
 """Many independent runs at once: one compiled call per chunk, parallel over robots.
 
-Each chunk is one call of :func:`nftsm.kernel.rk4.rk4_robots`, which runs every robot's whole
-trajectory in one ``prange`` iteration with the function a single run calls, so a robot's
-result does not depend on the batch size, its place in the batch or the number of threads:
-it is bit-identical to ``simulate`` of its scenario.
+Each chunk is one call of :func:`nftsm.kernel.rk4.rk4_robots` (traces, for
+:func:`simulate_batch`) or :func:`nftsm.kernel.rk4.rk4_robots_metrics` (metrics only, for
+:func:`simulate_metrics`). Both run every robot's whole trajectory in one ``prange`` iteration
+with the loop a single run calls, so a robot's result does not depend on the batch size, its
+place in the batch or the number of threads: it is bit-identical to ``simulate`` of its
+scenario, and its metrics equal :func:`~nftsm.metrics.summary_metrics` of that run.
 
-:func:`simulate_metrics` is the entry point of sweeps and Monte Carlo studies.
+:func:`simulate_metrics` is the entry point of sweeps, Monte Carlo studies and tuning. It
+writes no trace: each robot's metrics are accumulated as it is integrated
+(:mod:`nftsm.kernel.online_metrics`), so a chunk holds a few kB per robot instead of its trace.
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import contextlib
+import math
+from collections.abc import Callable, Iterator, Sequence
 from itertools import groupby
 
 import numpy as np
@@ -19,13 +25,32 @@ from nftsm.budget import check_memory
 from nftsm.errors import SimulationDiverged
 from nftsm.kernel import layout as L
 from nftsm.kernel.lowering import build_parameters, initial_state
-from nftsm.kernel.rk4 import STATUS_OK, rk4_robots
-from nftsm.metrics import summary_metrics
+from nftsm.kernel.online_metrics import RUN_METRIC_NAMES, RUN_METRICS
+from nftsm.kernel.rk4 import STATUS_OK, rk4_robots, rk4_robots_metrics
+from nftsm.metrics import run_settings, summary_metrics, uniform_grid_step
 from nftsm.result import Result, result_from_trace
 from nftsm.scenario.schema import Scenario
 from nftsm.simulation.single import raise_for_status, simulate
 
-CHUNK = 32  # robots per compiled call: bounds the trace memory (about 5 MB per robot for 20 s at 1 ms)
+CHUNK = 32  # robots per compiled call with traces: bounds the trace memory (about 5 MB per robot for 20 s at 1 ms)
+METRICS_CHUNK = 1024  # robots per compiled call of metrics only: a few kB each (parameters, states, metrics)
+
+#: The keys of every row of :func:`simulate_metrics`, in order.
+METRIC_KEYS = RUN_METRIC_NAMES + ("chattering_grid_s", "pose_tolerance", "speed_tolerance", "diverged", "diverged_time")
+
+
+def on_compiled_path(scenario: Scenario) -> bool:
+    """Whether the scenario runs in the compiled batch (fixed-step RK4, not the MuJoCo plant)."""
+    return scenario.simulation.method == "rk4" and scenario.robot.plant != "mujoco"
+
+
+def check_metrics_memory(scenario: Scenario) -> int:
+    """Estimated peak trace bytes of one run of :func:`simulate_metrics`, checked against the memory budget.
+
+    A run of the compiled path keeps no trace (0); the others simulate a whole Result
+    (:func:`nftsm.budget.check_memory`, :class:`~nftsm.errors.BudgetError` over the budget).
+    """
+    return 0 if on_compiled_path(scenario) else check_memory(scenario)
 
 
 def _batch_key(scenario: Scenario, params: np.ndarray):
@@ -53,6 +78,45 @@ def simulate_batch(scenarios: Sequence[Scenario], threads: int | None = None) ->
     return out
 
 
+def _simulate_slow(scenario: Scenario) -> Result | SimulationDiverged:
+    try:
+        return simulate(scenario)
+    except SimulationDiverged as error:
+        return error
+
+
+def _compiled_groups(scenarios: Sequence[Scenario], slow: Callable[[int, Scenario], None]) -> Iterator[tuple[tuple, list]]:
+    """The scenarios of the compiled path, lowered and grouped by batch key: ``(key, [(key, index, scenario, params)])``.
+
+    The others are passed to ``slow(index, scenario)`` first. Each scenario is lowered once: its
+    parameters give the batch key and the chunk's rows.
+    """
+    fast = []
+    for index, scenario in enumerate(scenarios):
+        if on_compiled_path(scenario):
+            fast.append((index, scenario))
+        else:
+            slow(index, scenario)
+    lowered = [(index, scenario, build_parameters(scenario)) for index, scenario in fast]
+    keyed = sorted(((_batch_key(s, p), i, s, p) for i, s, p in lowered), key=lambda item: (item[0], item[1]))
+    for key, group in groupby(keyed, key=lambda item: item[0]):
+        yield key, list(group)
+
+
+@contextlib.contextmanager
+def _numba_threads(threads: int | None):
+    """Cap numba's threads to ``threads`` (if given) for the block."""
+    import numba
+
+    previous_threads = numba.get_num_threads()
+    if threads:
+        numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))
+    try:
+        yield
+    finally:
+        numba.set_num_threads(previous_threads)
+
+
 def _simulate_each(scenarios: Sequence[Scenario], threads: int | None, consume) -> None:
     """Simulate every scenario and call ``consume(index, outcome)`` for each (in no set order).
 
@@ -60,99 +124,122 @@ def _simulate_each(scenarios: Sequence[Scenario], threads: int | None, consume) 
     path (``provenance["batch"]``) holds *views* of trace buffers that the next chunk
     overwrites: ``consume`` must use or copy it before returning.
     """
-    import numba
-
-    fast = []
-    for index, scenario in enumerate(scenarios):
-        if scenario.simulation.method == "rk4" and scenario.robot.plant != "mujoco":
-            fast.append((index, scenario))
-        else:
-            try:
-                consume(index, simulate(scenario))
-            except SimulationDiverged as error:
-                consume(index, error)
-    # each scenario is lowered once: its parameters give the batch key and the chunk's rows
-    lowered = [(index, scenario, build_parameters(scenario)) for index, scenario in fast]
-    keyed = sorted(((_batch_key(s, p), i, s, p) for i, s, p in lowered), key=lambda item: (item[0], item[1]))
-    previous_threads = numba.get_num_threads()
-    if threads:
-        numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))
-    try:
-        for (_, p_len, n_len, n_steps, nodes), group in groupby(keyed, key=lambda item: item[0]):
-            members = list(group)
+    with _numba_threads(threads):
+        for (_, p_len, n_len, n_steps, nodes), members in _compiled_groups(scenarios, lambda i, s: consume(i, _simulate_slow(s))):
             # one set of trace buffers per group, reused by its chunks: fresh ones cost a page
             # fault per 4 kB on first touch, which serialises the threads in the kernel
             size = min(CHUNK, len(members))
             check_memory(members[0][2], runs=size, copies=1)
             buffers = (np.empty((size, n_steps + 1, L.N_SIGNALS)), np.empty((size, n_steps + 1, 2 * nodes)))
             for start in range(0, len(members), CHUNK):
-                _run_chunk(members[start:start + CHUNK], p_len, n_len, n_steps, nodes, buffers, consume)
-    finally:
-        numba.set_num_threads(previous_threads)
+                _run_chunk(members[start:start + CHUNK], p_len, n_len, n_steps, buffers, consume)
 
 
-def _run_chunk(chunk, p_len, n_len, n_steps, nodes, buffers, consume):
-    count = len(chunk)
-    params = np.empty((count, p_len))
-    states0 = np.empty((count, n_len))
+def _chunk_inputs(chunk, p_len: int, n_len: int):
+    """The stacked parameters and initial states of a chunk, and its law's function pointer."""
+    params = np.empty((len(chunk), p_len))
+    states0 = np.empty((len(chunk), n_len))
     for row, (_, _, scenario, lowered) in enumerate(chunk):
         params[row] = lowered
         states0[row] = initial_state(scenario, params[row])
+    return params, states0, chunk[0][2].controller.law.function_pointer()  # one law per batch key
+
+
+def _divergence(status: int, step: int, state: np.ndarray, scenario: Scenario) -> SimulationDiverged:
+    """The error :func:`simulate` raises for a robot that stopped with ``status``."""
+    try:
+        raise_for_status(status, step * scenario.simulation.dt, state, scenario)
+    except SimulationDiverged as error:
+        return error
+    raise AssertionError(f"status {status} is not a divergence")  # pragma: no cover - raise_for_status raises for every status != 0
+
+
+def _run_chunk(chunk, p_len, n_len, n_steps, buffers, consume):
+    count = len(chunk)
+    params, states0, law = _chunk_inputs(chunk, p_len, n_len)
     traces = buffers[0][:count]
     weights = buffers[1][:count]
     statuses = np.zeros(count, dtype=np.int64)
     final_steps = np.zeros(count, dtype=np.int64)
     final_states = np.empty((count, n_len))
-    law = chunk[0][2].controller.law.function_pointer()  # one law per batch key
     rk4_robots(law, params, states0, n_steps, traces, weights, statuses, final_steps, final_states)
     for row, (_, index, scenario, _) in enumerate(chunk):
         if statuses[row] != STATUS_OK:
-            try:
-                raise_for_status(int(statuses[row]), final_steps[row] * scenario.simulation.dt, final_states[row], scenario)
-            except SimulationDiverged as error:
-                consume(index, error)
+            consume(index, _divergence(int(statuses[row]), final_steps[row], final_states[row], scenario))
             continue
         consume(index, result_from_trace(scenario, traces[row], weights[row], {"seed": scenario.estimator.seed, "batch": True},
                                          copy=False))
 
 
-def simulate_metrics(scenarios: Sequence[Scenario], threads: int | None = None) -> list[dict[str, float]]:
+def simulate_metrics(scenarios: Sequence[Scenario], threads: int | None = None, pose_tolerance: float = 1e-2,
+                     speed_tolerance: float = 1e-3, chattering_grid: float = 1e-3) -> list[dict[str, float]]:
     """Simulate each scenario (compiled, in parallel) and return its :func:`~nftsm.metrics.summary_metrics`.
 
+    Runs of the compiled path keep no trace: their metrics are accumulated as they are
+    integrated (:func:`nftsm.kernel.rk4.rk4_robots_metrics`) and equal ``summary_metrics`` of
+    their :func:`simulate` run. The others (``solve_ivp``, the MuJoCo plant) are simulated
+    whole and measured with ``summary_metrics``.
+
     A run that diverges does not stop the batch: its row has ``diverged = 1.0``,
-    ``diverged_time`` set, and NaN metrics. Every row has the same keys.
+    ``diverged_time`` set, and NaN metrics. Every row has the keys :data:`METRIC_KEYS`.
 
     Parameters
     ----------
     scenarios : sequence of Scenario
     threads : int, optional
         Cap on numba's threads (default: all).
+    pose_tolerance, speed_tolerance, chattering_grid : float
+        As :func:`~nftsm.metrics.summary_metrics`.
 
     Returns
     -------
     list of dict
         One dict per scenario, in order.
     """
+    tolerances = (pose_tolerance, speed_tolerance, chattering_grid)
     rows: list = [None] * len(scenarios)
 
-    def measure(index, outcome):
-        if isinstance(outcome, SimulationDiverged):
-            rows[index] = {"diverged": 1.0, "diverged_time": outcome.time}
-        else:
-            rows[index] = {**summary_metrics(outcome), "diverged": 0.0, "diverged_time": float("nan")}
+    def slow(index, scenario):
+        outcome = _simulate_slow(scenario)
+        rows[index] = (_diverged_row(outcome.time) if isinstance(outcome, SimulationDiverged)
+                       else _row(summary_metrics(outcome, *tolerances)))
 
-    _simulate_each(scenarios, threads, measure)
-    keys = list(_metric_keys())
-    return [{key: row.get(key, float("nan")) for key in keys} for row in rows]
+    with _numba_threads(threads):
+        for (_, p_len, n_len, n_steps, _), members in _compiled_groups(scenarios, slow):
+            for start in range(0, len(members), METRICS_CHUNK):
+                _run_metrics_chunk(members[start:start + METRICS_CHUNK], p_len, n_len, n_steps, tolerances, rows)
+    return rows
 
 
-def _metric_keys():
-    from nftsm.metrics import POSE_ERRORS, SPEED_ERRORS, TORQUES
+def _row(metrics: dict[str, float]) -> dict[str, float]:
+    return {**metrics, "diverged": 0.0, "diverged_time": math.nan}
 
-    for name in POSE_ERRORS + SPEED_ERRORS:
-        for prefix in ("iae", "ise", "itae", "rms", "residual", "settle"):
-            yield f"{prefix}_{name}"
-    for name in TORQUES:
-        yield f"max_abs_{name}"
-        yield f"chattering_{name}"
-    yield from ("max_abs_tau", "effort", "chattering_grid_s", "pose_tolerance", "speed_tolerance", "diverged", "diverged_time")
+
+def _diverged_row(time: float) -> dict[str, float]:
+    row = dict.fromkeys(METRIC_KEYS, math.nan)
+    row["diverged"] = 1.0
+    row["diverged_time"] = time
+    return row
+
+
+def _run_metrics_chunk(chunk, p_len, n_len, n_steps, tolerances, rows):
+    """One :func:`~nftsm.kernel.rk4.rk4_robots_metrics` call; writes each robot's row into ``rows``."""
+    count = len(chunk)
+    pose_tolerance, speed_tolerance, chattering_grid = tolerances
+    params, states0, law = _chunk_inputs(chunk, p_len, n_len)
+    dts = params[:, L.P_DT].tolist()
+    # the kernel's times are step * dt: samples 0 .. n_steps * dt, known before the run
+    settings = np.array([run_settings(dt, 0.0, n_steps * dt, pose_tolerance, speed_tolerance, chattering_grid, n_steps + 1)
+                         for dt in dts]).reshape(count, 4)
+    metrics = np.empty((count, RUN_METRICS))
+    statuses = np.zeros(count, dtype=np.int64)
+    final_steps = np.zeros(count, dtype=np.int64)
+    final_states = np.empty((count, n_len))
+    rk4_robots_metrics(law, params, states0, n_steps, settings, metrics, statuses, final_steps, final_states)
+    values = metrics.tolist()
+    for row, (_, index, scenario, _) in enumerate(chunk):
+        if statuses[row] != STATUS_OK:
+            rows[index] = _diverged_row(_divergence(int(statuses[row]), final_steps[row], final_states[row], scenario).time)
+            continue
+        grid_s = uniform_grid_step(dts[row], n_steps + 1, chattering_grid)
+        rows[index] = dict(zip(METRIC_KEYS, values[row] + [grid_s, pose_tolerance, speed_tolerance, 0.0, math.nan]))

@@ -15,7 +15,6 @@ from typing import Any
 
 import numpy as np
 
-from nftsm.budget import check_memory
 from nftsm.errors import BudgetError, SweepError, SweepInterrupted
 from nftsm.folders import FolderLock, remove_leftovers
 from nftsm.result import write_atomic
@@ -277,10 +276,13 @@ def _run_locked(sweep, plan, out, n_target, summary_spec, started, *, chunk_size
 
 
 def _validate_runs(plan: Plan, n_target: int) -> None:
+    """Every run is a valid scenario whose run fits the memory budget (a metrics-only run keeps no trace)."""
+    from nftsm.simulation.batch import check_metrics_memory
+
     bad = []
     for run in range(n_target):
         try:
-            check_memory(plan.scenario(run))
+            check_metrics_memory(plan.scenario(run))
         except (ScenarioError, BudgetError) as error:
             bad.append((run, error))
             if len(bad) >= 3:
