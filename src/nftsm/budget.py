@@ -8,7 +8,9 @@ with the estimate and the way out (for one RK4 run, streaming it to disk with ``
 --stream``; a shorter ``simulation.duration`` or a larger ``simulation.dt``). The CSV is
 written in chunks, never built in memory. A streamed run
 (:func:`nftsm.simulation.single.simulate_to_folder`) holds one chunk of rows and the eight
-columns its metrics read.
+columns its metrics read. A batch of metrics only (:func:`nftsm.simulation.batch.simulate_metrics`:
+sweeps, Monte Carlo, tuning) keeps no trace on the compiled path, so only its other runs are
+checked (:func:`nftsm.simulation.batch.check_metrics_memory`).
 
 Budgets (environment variables, in GiB, read at each check):
 
