@@ -227,13 +227,14 @@ def run_settings(dt: float, t0: float, t_end: float, pose_tolerance: float = 1e-
             float(stride), M.tail_start_time(t0, t_end, M.TAIL_FRACTION))
 
 
+#: The keys :func:`summary_metrics` adds after :data:`nftsm.kernel.online_metrics.RUN_METRIC_NAMES`.
+METRICS_DICT_EXTRAS = ("chattering_grid_s", "pose_tolerance", "speed_tolerance")
+
+
 def metrics_dict(values: np.ndarray, grid_s: float, pose_tolerance: float, speed_tolerance: float) -> dict[str, float]:
-    """The dict of :func:`summary_metrics` from the values of :func:`nftsm.kernel.online_metrics.run_finish`."""
-    out = dict(zip(M.RUN_METRIC_NAMES, values.tolist()))
-    out["chattering_grid_s"] = grid_s
-    out["pose_tolerance"] = pose_tolerance
-    out["speed_tolerance"] = speed_tolerance
-    return out
+    """The dict of :func:`summary_metrics` from the values of :func:`nftsm.kernel.online_metrics.run_finish`:
+    the metrics, then :data:`METRICS_DICT_EXTRAS` (the chattering grid used and the two bands)."""
+    return dict(zip(M.RUN_METRIC_NAMES + METRICS_DICT_EXTRAS, values.tolist() + [float(grid_s), pose_tolerance, speed_tolerance]))
 
 
 def summary_metrics(result, pose_tolerance: float = 1e-2, speed_tolerance: float = 1e-3, chattering_grid: float = 1e-3) -> dict[str, float]:

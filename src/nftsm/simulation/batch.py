@@ -27,7 +27,7 @@ from nftsm.kernel import layout as L
 from nftsm.kernel.lowering import build_parameters, initial_state
 from nftsm.kernel.online_metrics import RUN_METRIC_NAMES, RUN_METRICS
 from nftsm.kernel.rk4 import STATUS_OK, rk4_robots, rk4_robots_metrics
-from nftsm.metrics import run_settings, summary_metrics, uniform_grid_step
+from nftsm.metrics import METRICS_DICT_EXTRAS, metrics_dict, run_settings, summary_metrics, uniform_grid_step
 from nftsm.result import Result, result_from_trace
 from nftsm.scenario.schema import Scenario
 from nftsm.simulation.single import raise_for_status, simulate
@@ -35,8 +35,8 @@ from nftsm.simulation.single import raise_for_status, simulate
 CHUNK = 32  # robots per compiled call with traces: bounds the trace memory (about 5 MB per robot for 20 s at 1 ms)
 METRICS_CHUNK = 1024  # robots per compiled call of metrics only: a few kB each (parameters, states, metrics)
 
-#: The keys of every row of :func:`simulate_metrics`, in order.
-METRIC_KEYS = RUN_METRIC_NAMES + ("chattering_grid_s", "pose_tolerance", "speed_tolerance", "diverged", "diverged_time")
+#: The keys of every row of :func:`simulate_metrics`, in order: those of :func:`~nftsm.metrics.summary_metrics`, then the divergence.
+METRIC_KEYS = RUN_METRIC_NAMES + METRICS_DICT_EXTRAS + ("diverged", "diverged_time")
 
 
 def on_compiled_path(scenario: Scenario) -> bool:
@@ -236,10 +236,9 @@ def _run_metrics_chunk(chunk, p_len, n_len, n_steps, tolerances, rows):
     final_steps = np.zeros(count, dtype=np.int64)
     final_states = np.empty((count, n_len))
     rk4_robots_metrics(law, params, states0, n_steps, settings, metrics, statuses, final_steps, final_states)
-    values = metrics.tolist()
     for row, (_, index, scenario, _) in enumerate(chunk):
         if statuses[row] != STATUS_OK:
             rows[index] = _diverged_row(_divergence(int(statuses[row]), final_steps[row], final_states[row], scenario).time)
             continue
         grid_s = uniform_grid_step(dts[row], n_steps + 1, chattering_grid)
-        rows[index] = dict(zip(METRIC_KEYS, values[row] + [grid_s, pose_tolerance, speed_tolerance, 0.0, math.nan]))
+        rows[index] = _row(metrics_dict(metrics[row], grid_s, pose_tolerance, speed_tolerance))
