@@ -50,7 +50,8 @@ def test_fresh_process_and_monte_carlo_benchmarks_run_the_commands():
     carlo = monte_carlo(runs=4, workers=(None,))
     assert carlo["runs"] == 4 and set(carlo) == {"runs", "in_process"}
     measured = carlo["in_process"]
-    assert measured["seconds"] > 0 and measured["runs_per_s"] == 4 / measured["seconds"] and 0 < measured["peak_rss_gb"] < 24
+    assert measured["seconds"] > 0 and measured["runs_per_s"] == 4 / measured["seconds"]
+    assert 0.02 < measured["peak_rss_gb"] < 4 and 0.02 < measured["peak_tree_pss_gb"] < 4  # a Python process with numba, not the parent's size
 
 
 def test_scalar_floor_times_the_counted_mix():

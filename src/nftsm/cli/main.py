@@ -259,7 +259,7 @@ def bench(as_json: bool, quick: bool) -> None:
     for mode in ("in_process", "workers_2"):
         if mode in carlo:
             click.echo(f"paper-monte-carlo, {carlo['runs']} runs, {mode.replace('_', ' ')}: {carlo[mode]['seconds']:.1f} s, "
-                       f"peak memory {carlo[mode]['peak_rss_gb']:.2f} GiB")
+                       f"peak memory {carlo[mode]['peak_rss_gb']:.2f} GiB (process tree {carlo[mode]['peak_tree_pss_gb']:.2f} GiB)")
     click.echo("targets:")
     for path, row in report["targets"].items():
         verdict = {True: "met", False: "NOT met", None: "not measured"}[row["met"]]

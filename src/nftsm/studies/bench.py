@@ -204,14 +204,45 @@ def fresh_process(repeat: int = 2, cold: bool = True) -> dict:
 
 
 _SWEEP = """
-import json, resource, time
+import json, os, threading, time
 from nftsm.cli.main import main
+
+
+def tree_pss_gib():
+    # proportional set size of this process and all its descendants (shared pages counted once)
+    pids, total, i = [os.getpid()], 0, 0
+    while i < len(pids):
+        pid, i = pids[i], i + 1
+        try:
+            for task in os.listdir(f"/proc/{{pid}}/task"):
+                with open(f"/proc/{{pid}}/task/{{task}}/children") as handle:
+                    pids.extend(int(child) for child in handle.read().split())
+            with open(f"/proc/{{pid}}/smaps_rollup") as handle:
+                total += sum(int(line.split()[1]) for line in handle if line.startswith("Pss:"))
+        except OSError:
+            pass
+    return total / 2**20
+
+
+peak = [0.0]
+done = threading.Event()
+
+
+def sample():
+    while not done.wait(0.25):
+        peak[0] = max(peak[0], tree_pss_gib())
+
+
+sampler = threading.Thread(target=sample, daemon=True)
+sampler.start()
 started = time.perf_counter()
 main({arguments!r}, standalone_mode=False)
 elapsed = time.perf_counter() - started
-own = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20
-children = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 2**20
-print(json.dumps({{"seconds": elapsed, "peak_rss_gb": own, "peak_worker_rss_gb": children}}))
+done.set()
+sampler.join()
+with open("/proc/self/status") as handle:
+    own = next(int(line.split()[1]) for line in handle if line.startswith("VmHWM:")) / 2**20
+print(json.dumps({{"seconds": elapsed, "peak_rss_gb": own, "peak_tree_pss_gb": max(peak[0], tree_pss_gib())}}))
 """
 
 
@@ -221,7 +252,9 @@ def monte_carlo(runs: int = 10_000, workers: tuple[int | None, ...] = (None, 2))
     Each is a fresh process running ``nftsm sweep paper-monte-carlo --limit runs --no-figures
     --quiet`` (caches warm: a 20-run sweep first). Reported per mode: wall time of the sweep
     command inside that process, runs per second, the process's peak resident memory
-    (``peak_rss_gb``, GiB) and the largest of its finished child processes (the Dask workers).
+    (``peak_rss_gb``, GiB: the kernel's ``VmHWM`` of the process) and the peak proportional set
+    size of the process and its children together (``peak_tree_pss_gb``: with Dask, the main
+    process and its workers; sampled every 0.25 s from ``/proc/<pid>/smaps_rollup``, Linux only).
     """
     out: dict = {"runs": runs}
     with tempfile.TemporaryDirectory(prefix="nftsm-bench-") as folder:
@@ -292,6 +325,7 @@ TARGETS = {
     "monte_carlo.in_process.seconds": ("<=", 60.0),
     "monte_carlo.workers_2.seconds": ("<=", 60.0),
     "monte_carlo.in_process.peak_rss_gb": ("<=", 0.5),
+    "monte_carlo.workers_2.peak_tree_pss_gb": ("<=", 0.5),
     "single_run.python_control_ratio": (">=", 100.0),
     "fresh_process.run_paper_sine_s": ("<=", 1.5),
     "fresh_process.cold_compile_s": ("<=", 60.0),
