@@ -14,28 +14,19 @@ import time
 
 import numpy as np
 
-from nftsm.kernel import layout as L
-from nftsm.kernel.lowering import build_parameters, initial_state
-from nftsm.kernel.rk4 import rk4_trajectory
-from nftsm.scenario.schema import load_scenario
+from nftsm.studies.bench import prepared_run
 
 
 def kernel_time(overrides: dict, repeat: int) -> dict:
     """Warm-up call time and the minimum CPU time of ``repeat`` calls of ``rk4_trajectory``."""
-    scenario = load_scenario("paper-sine", overrides)
-    law = scenario.controller.law.function_pointer()
-    params = build_parameters(scenario)
-    state0 = initial_state(scenario, params)
-    n_steps = scenario.simulation.n_steps
-    trace = np.empty((n_steps + 1, L.N_SIGNALS))
-    weights = np.empty((n_steps + 1, 2 * scenario.estimator.nodes))
+    prepared = prepared_run("paper-sine", overrides)
     started = time.perf_counter()
-    rk4_trajectory(law, params, state0, n_steps, trace, weights)
+    prepared.run()
     first = time.perf_counter() - started
     times = []
     for _ in range(repeat):
         started = time.process_time()
-        rk4_trajectory(law, params, state0, n_steps, trace, weights)
+        prepared.run()
         times.append(time.process_time() - started)
     return {"overrides": overrides, "first_call_s": first, "min_ms": 1e3 * min(times),
             "median_ms": 1e3 * float(np.median(times)), "repeat": repeat}

@@ -3,11 +3,10 @@
 Run: ``python bench/bench_monte_carlo.py [--runs N] [--workers W] [--split-only]``
 (default: all 10,000 runs, in process).
 
-* **Sweep:** ``nftsm sweep paper-monte-carlo --out <tmp> --quiet [--limit N] [--workers W]``
-  in a child process (caches warmed by a 20-run sweep first). Reports wall time, runs/s and the
-  peak resident memory of the child and of its largest descendant (``RUSAGE_CHILDREN``; with
-  ``--workers`` each Dask worker is its own process, so this is the largest single process, not
-  their sum).
+* **Sweep:** ``nftsm sweep paper-monte-carlo --limit N --no-figures --quiet [--workers W]`` in
+  a fresh process, as ``nftsm bench`` runs it (:func:`nftsm.studies.bench.monte_carlo`: caches
+  warmed by a 20-run sweep first; wall time, runs/s, the process's peak resident memory and the
+  peak PSS of its process tree, Dask workers included).
 * **Split:** one chunk of 100 runs of the sweep (``DEFAULT_CHUNK_SIZE``), on one thread, timed
   with ``time.process_time`` (best of 3): the compiled loop alone (no trace, no metrics), the
   same loop feeding the metric accumulator (``rk4_robots_metrics``), the loop writing traces
@@ -24,10 +23,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import resource
 import subprocess
-import sys
-import tempfile
 import time
 
 import numpy as np
@@ -38,28 +34,11 @@ def _uptime() -> str:
 
 
 def sweep(runs: int | None, workers: int | None) -> dict:
-    """Time ``nftsm sweep paper-monte-carlo`` in a child process; returns wall time, runs/s and peak RSS."""
-    command = [sys.executable, "-m", "nftsm.cli.main", "sweep", "paper-monte-carlo", "--quiet"]
-    with tempfile.TemporaryDirectory() as folder:
-        subprocess.run([*command, "--out", f"{folder}/warm", "--limit", "20", "--no-figures"], check=True)
-        extra = (["--limit", str(runs)] if runs else []) + (["--workers", str(workers)] if workers else [])
-        load = _uptime()
-        started = time.perf_counter()
-        subprocess.run([*command, "--out", f"{folder}/mc", *extra], check=True)
-        wall = time.perf_counter() - started
-    peak_kib = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
-    n = runs or 10_000
-    return {"runs": n, "workers": workers, "wall_s": round(wall, 2), "runs_per_s": round(n / wall, 1),
-            "peak_rss_largest_process_gb": round(peak_kib * 1024 / 1e9, 3), "uptime_before": load}
+    """``nftsm sweep paper-monte-carlo`` in a fresh process (:func:`nftsm.studies.bench.monte_carlo`)."""
+    from nftsm.studies.bench import monte_carlo
 
-
-def _best_cpu(function, repeat: int = 3) -> float:
-    best = float("inf")
-    for _ in range(repeat):
-        started = time.process_time()
-        function()
-        best = min(best, time.process_time() - started)
-    return best
+    load = _uptime()
+    return {**monte_carlo(runs or 10_000, workers=(workers,)), "uptime_before": load}
 
 
 def split(runs: int = 100) -> dict:
@@ -72,6 +51,7 @@ def split(runs: int = 100) -> dict:
     from nftsm.kernel.rk4 import _advance_span, _fresh_work, rk4_robots, rk4_robots_metrics
     from nftsm.metrics import run_settings, summary_metrics
     from nftsm.result import result_from_trace
+    from nftsm.studies.bench import best_time
     from nftsm.studies.sweep import load_sweep
     from nftsm.studies.sweep.chunks import run_chunk
     from nftsm.studies.sweep.plan import build_plan
@@ -118,7 +98,7 @@ def split(runs: int = 100) -> dict:
         for function in (loop_only, with_metrics, with_traces, trace_metrics, chunk_task):  # compile / load caches
             function()
         load = _uptime()
-        out = {name: 1e3 * _best_cpu(function) / runs for name, function in
+        out = {name: 1e3 * best_time(function, 3, time.process_time) / runs for name, function in
                (("loop_only", loop_only), ("loop_with_metrics", with_metrics), ("loop_with_traces", with_traces),
                 ("summary_metrics_of_traces", trace_metrics), ("chunk_task", chunk_task))}
     finally:

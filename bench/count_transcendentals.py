@@ -34,26 +34,16 @@ def build_counter(folder: Path) -> Path:
 
 def count(overrides: dict, seconds: float) -> dict:
     """Run paper-sine once (warm-up of the same length first) and return the calls per step."""
-    import numpy as np
-
-    from nftsm.kernel import layout as L
-    from nftsm.kernel.lowering import build_parameters, initial_state
-    from nftsm.kernel.rk4 import rk4_trajectory
-    from nftsm.scenario.schema import load_scenario
+    from nftsm.studies.bench import prepared_run
 
     counter = ctypes.CDLL(os.environ["NFTSM_TCOUNT"])
     counter.tc_name.restype = ctypes.c_char_p
     counter.tc_count.restype = ctypes.c_long
-    scenario = load_scenario("paper-sine", {**overrides, "simulation.duration": seconds})
-    law = scenario.controller.law.function_pointer()
-    params = build_parameters(scenario)
-    state0 = initial_state(scenario, params)
-    n_steps = scenario.simulation.n_steps
-    trace = np.empty((n_steps + 1, L.N_SIGNALS))
-    weights = np.empty((n_steps + 1, 2 * scenario.estimator.nodes))
-    rk4_trajectory(law, params, state0, n_steps, trace, weights)  # compile or load first
+    prepared = prepared_run("paper-sine", {**overrides, "simulation.duration": seconds})
+    n_steps = prepared.n_steps
+    prepared.run()  # compile or load first
     counter.tc_reset()
-    rk4_trajectory(law, params, state0, n_steps, trace, weights)
+    prepared.run()
     calls = {}
     for i in range(14):
         value = counter.tc_count(i)

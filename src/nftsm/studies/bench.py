@@ -21,6 +21,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -46,35 +47,59 @@ def machine() -> dict:
     }
 
 
-def _best(function, repeat: int) -> float:
+def best_time(function, repeat: int, clock=time.perf_counter) -> float:
+    """The least of ``repeat`` timings of ``function()`` by ``clock`` (seconds)."""
     best = float("inf")
     for _ in range(repeat):
-        started = time.perf_counter()
+        started = clock()
         function()
-        best = min(best, time.perf_counter() - started)
+        best = min(best, clock() - started)
     return best
+
+
+@dataclass(frozen=True)
+class PreparedRun:
+    """A scenario's arrays for :func:`nftsm.kernel.rk4.rk4_trajectory`, ready to call repeatedly."""
+
+    scenario: object
+    law: object
+    params: np.ndarray
+    state0: np.ndarray
+    n_steps: int
+    trace: np.ndarray
+    weights: np.ndarray
+
+    def run(self):
+        """One call of ``rk4_trajectory``: ``(status, step, final_state)``."""
+        from nftsm.kernel.rk4 import rk4_trajectory
+
+        return rk4_trajectory(self.law, self.params, self.state0, self.n_steps, self.trace, self.weights)
+
+
+def prepared_run(name: str = "paper-sine", overrides: dict | None = None) -> PreparedRun:
+    """The shipped scenario ``name`` (with ``overrides``) lowered, with its trace buffers allocated."""
+    from nftsm.kernel.lowering import build_parameters, initial_state
+    from nftsm.scenario.schema import load_scenario
+
+    scenario = load_scenario(name, overrides or {})
+    params = build_parameters(scenario)
+    n_steps = scenario.simulation.n_steps
+    return PreparedRun(scenario, scenario.controller.law.function_pointer(), params, initial_state(scenario, params), n_steps,
+                       np.empty((n_steps + 1, L.N_SIGNALS)), np.empty((n_steps + 1, 2 * scenario.estimator.nodes)))
 
 
 def single_run(repeat: int = 5, peers: bool = True) -> dict:
     """Time one 20 s paper-sine run by nftsm and, if ``peers``, by solve_ivp and python-control."""
     from scipy.integrate import solve_ivp
 
-    from nftsm.kernel.lowering import build_parameters, initial_state
-    from nftsm.kernel.rk4 import continuous_rate, rk4_trajectory
-    from nftsm.scenario.schema import load_scenario
+    from nftsm.kernel.rk4 import continuous_rate
 
-    scenario = load_scenario("paper-sine")
-    law = scenario.controller.law.function_pointer()
-    params = build_parameters(scenario)
-    state0 = initial_state(scenario, params)
-    n_steps = scenario.simulation.n_steps
-    trace = np.empty((n_steps + 1, L.N_SIGNALS))
-    weights = np.empty((n_steps + 1, 2 * scenario.estimator.nodes))
-
+    prepared = prepared_run("paper-sine")
+    scenario, law, params, state0, n_steps = prepared.scenario, prepared.law, prepared.params, prepared.state0, prepared.n_steps
     started = time.perf_counter()
-    _, _, final = rk4_trajectory(law, params, state0, n_steps, trace, weights)
+    _, _, final = prepared.run()
     first_call = time.perf_counter() - started
-    nftsm_s = _best(lambda: rk4_trajectory(law, params, state0, n_steps, trace, weights), repeat)
+    nftsm_s = best_time(prepared.run, repeat)
     out = {"scenario": "paper-sine (20 s, dt 1 ms, RK4, continuous)", "steps": n_steps, "first_call_s": first_call,
            "nftsm_ms": nftsm_s * 1e3, "nftsm_steps_per_s": n_steps / nftsm_s}
     if not peers:
@@ -87,7 +112,7 @@ def single_run(repeat: int = 5, peers: bool = True) -> dict:
                          method="RK45", rtol=1e-6, atol=1e-9)
 
     solution = ivp()
-    ivp_s = _best(ivp, max(1, repeat // 2))
+    ivp_s = best_time(ivp, max(1, repeat // 2))
     out.update({"solve_ivp_ms": ivp_s * 1e3, "solve_ivp_ratio": ivp_s / nftsm_s,
                 "solve_ivp_final_pose_difference": float(np.max(np.abs(solution.y[:3, -1] - final[:3]))),
                 "solve_ivp_final_speed_difference": float(np.max(np.abs(solution.y[3:5, -1] - final[3:5])))})
@@ -107,7 +132,7 @@ def single_run(repeat: int = 5, peers: bool = True) -> dict:
         return control.input_output_response(system, times, 0, state0, solve_ivp_kwargs={"rtol": 1e-6, "atol": 1e-9})
 
     response = run_control()
-    control_s = _best(run_control, max(1, repeat // 2))
+    control_s = best_time(run_control, max(1, repeat // 2))
     out.update({"python_control_ms": control_s * 1e3, "python_control_ratio": control_s / nftsm_s,
                 "python_control_final_pose_difference": float(np.max(np.abs(response.states[:3, -1] - final[:3]))),
                 "python_control_final_speed_difference": float(np.max(np.abs(response.states[3:5, -1] - final[3:5])))})
@@ -155,7 +180,7 @@ def batch_throughput(sizes=(1, 100, 1000, 10000), duration: float = 1.0) -> dict
         statuses = np.zeros(n, dtype=np.int64)
         final_steps = np.zeros(n, dtype=np.int64)
         final_states = np.empty_like(states0)
-        elapsed = _best(functools.partial(rk4_robots, law, params, states0, n_steps, traces, weights, statuses, final_steps, final_states),
+        elapsed = best_time(functools.partial(rk4_robots, law, params, states0, n_steps, traces, weights, statuses, final_steps, final_states),
                         3 if n <= 1000 else 1)
         kernel[str(n)] = n * n_steps / elapsed
         traces = weights = None  # free them before the end-to-end run
@@ -312,7 +337,7 @@ def scalar_floor(steps: int = 20_000, repeat: int = 5, calls: dict | None = None
     calls = PAPER_SINE_CALLS_PER_STEP if calls is None else calls
     arguments = (calls.get("sincos", 0), calls.get("cos", 0), calls.get("exp", 0), calls.get("pow", 0), calls.get("atan2", 0))
     _libm_mix(1, *arguments)  # compile or load the cache
-    seconds = _best(lambda: _libm_mix(steps, *arguments), repeat)
+    seconds = best_time(lambda: _libm_mix(steps, *arguments), repeat)
     return {"steps": steps, "calls_per_step": dict(calls), "floor_ms": seconds * 1e3, "ns_per_call": seconds * 1e9 / (steps * sum(calls.values()))}
 
 
