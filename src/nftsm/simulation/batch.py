@@ -154,14 +154,17 @@ def _divergence(status: int, step: int, state: np.ndarray, scenario: Scenario) -
     raise AssertionError(f"status {status} is not a divergence")  # pragma: no cover - raise_for_status raises for every status != 0
 
 
+def _chunk_outputs(count, n_len):
+    """The kernel's per-robot outputs of a chunk: statuses, last steps, last states."""
+    return np.zeros(count, dtype=np.int64), np.zeros(count, dtype=np.int64), np.empty((count, n_len))
+
+
 def _run_chunk(chunk, p_len, n_len, n_steps, buffers, consume):
     count = len(chunk)
     params, states0, law = _chunk_inputs(chunk, p_len, n_len)
     traces = buffers[0][:count]
     weights = buffers[1][:count]
-    statuses = np.zeros(count, dtype=np.int64)
-    final_steps = np.zeros(count, dtype=np.int64)
-    final_states = np.empty((count, n_len))
+    statuses, final_steps, final_states = _chunk_outputs(count, n_len)
     rk4_robots(law, params, states0, n_steps, traces, weights, statuses, final_steps, final_states)
     for row, (_, index, scenario, _) in enumerate(chunk):
         if statuses[row] != STATUS_OK:
@@ -232,9 +235,7 @@ def _run_metrics_chunk(chunk, p_len, n_len, n_steps, tolerances, rows):
     settings = np.array([run_settings(dt, 0.0, n_steps * dt, pose_tolerance, speed_tolerance, chattering_grid, n_steps + 1)
                          for dt in dts]).reshape(count, 4)
     metrics = np.empty((count, RUN_METRICS))
-    statuses = np.zeros(count, dtype=np.int64)
-    final_steps = np.zeros(count, dtype=np.int64)
-    final_states = np.empty((count, n_len))
+    statuses, final_steps, final_states = _chunk_outputs(count, n_len)
     rk4_robots_metrics(law, params, states0, n_steps, settings, metrics, statuses, final_steps, final_states)
     for row, (_, index, scenario, _) in enumerate(chunk):
         if statuses[row] != STATUS_OK:
