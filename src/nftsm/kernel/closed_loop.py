@@ -129,10 +129,8 @@ def plant_rate_with_trig(tau_d, state, cos_theta, sin_theta, u1, u2, params, rat
 
 @compiled
 def _estimator_features(params, error, v, w, cos_theta, sin_theta, t, features):
-    """Fill the estimator's input vector (``estimator.inputs``) for one channel."""
-    if features.shape[0] == 1 and params[L.P_EST_INPUT_0] == L.INPUT_E:
-        features[0] = error  # the paper's network
-        return
+    """Fill the estimator's input vector (``estimator.inputs``) for one channel (the paper's
+    network, input ``e`` alone, takes the one-loop path of :func:`_rbf_estimates` instead)."""
     for k in range(features.shape[0]):
         code = int(params[L.P_EST_INPUT_0 + k])
         if code == L.INPUT_E:

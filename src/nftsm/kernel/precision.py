@@ -147,18 +147,16 @@ class SinglePrecisionCompiler(CompilerBase):
 _SINGLE: dict = {}
 
 
-def _rebound(value):
+def _rebound(value, modules: bool = True):
+    """``value`` with compiled functions replaced by their single-precision versions; a module
+    of the package (``L``, ``fastmath``, ...) by a copy whose compiled members are replaced."""
     if isinstance(value, CPUDispatcher):
         return single_precision(value)
-    if isinstance(value, pytypes.ModuleType) and value.__name__.startswith("nftsm."):
+    if modules and isinstance(value, pytypes.ModuleType) and value.__name__.startswith("nftsm."):
         module = pytypes.ModuleType(value.__name__)
-        module.__dict__.update({name: _rebound_leaf(member) for name, member in vars(value).items()})
+        module.__dict__.update({name: _rebound(member, modules=False) for name, member in vars(value).items()})
         return module
     return value
-
-
-def _rebound_leaf(value):
-    return single_precision(value) if isinstance(value, CPUDispatcher) else value
 
 
 def single_precision(dispatcher: CPUDispatcher) -> CPUDispatcher:

@@ -20,6 +20,7 @@ import platform
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -228,47 +229,52 @@ def fresh_process(repeat: int = 2, cold: bool = True) -> dict:
     return out
 
 
-_SWEEP = """
-import json, os, threading, time
-from nftsm.cli.main import main
-
-
-def tree_pss_gib():
-    # proportional set size of this process and all its descendants (shared pages counted once)
+def _tree_pss_gib() -> float:
+    """Proportional set size (GiB) of this process and all its descendants, shared pages counted once (Linux)."""
     pids, total, i = [os.getpid()], 0, 0
     while i < len(pids):
         pid, i = pids[i], i + 1
         try:
-            for task in os.listdir(f"/proc/{{pid}}/task"):
-                with open(f"/proc/{{pid}}/task/{{task}}/children") as handle:
+            for task in os.listdir(f"/proc/{pid}/task"):
+                with open(f"/proc/{pid}/task/{task}/children") as handle:
                     pids.extend(int(child) for child in handle.read().split())
-            with open(f"/proc/{{pid}}/smaps_rollup") as handle:
+            with open(f"/proc/{pid}/smaps_rollup") as handle:
                 total += sum(int(line.split()[1]) for line in handle if line.startswith("Pss:"))
-        except OSError:
+        except OSError:  # a process that ended meanwhile
             pass
     return total / 2**20
 
 
-peak = [0.0]
-done = threading.Event()
+def measure_command(arguments: list[str]) -> None:
+    """Run the ``nftsm`` command ``arguments`` in this process and print its wall time and peak memory as JSON.
+
+    The peak of :func:`_tree_pss_gib` is sampled every 0.25 s in a thread; ``peak_rss_gb`` is the
+    process's ``VmHWM``. Run it in a fresh process (:func:`monte_carlo` does), so the
+    high-water mark is the command's own.
+    """
+    from nftsm.cli.main import main
+
+    peak = [0.0]
+    done = threading.Event()
+
+    def sample():
+        while not done.wait(0.25):
+            peak[0] = max(peak[0], _tree_pss_gib())
+
+    sampler = threading.Thread(target=sample, daemon=True)
+    sampler.start()
+    started = time.perf_counter()
+    main(arguments, standalone_mode=False)
+    elapsed = time.perf_counter() - started
+    done.set()
+    sampler.join()
+    with open("/proc/self/status") as handle:
+        own = next(int(line.split()[1]) for line in handle if line.startswith("VmHWM:")) / 2**20
+    print(json.dumps({"seconds": elapsed, "peak_rss_gb": own, "peak_tree_pss_gb": max(peak[0], _tree_pss_gib())}))
 
 
-def sample():
-    while not done.wait(0.25):
-        peak[0] = max(peak[0], tree_pss_gib())
-
-
-sampler = threading.Thread(target=sample, daemon=True)
-sampler.start()
-started = time.perf_counter()
-main({arguments!r}, standalone_mode=False)
-elapsed = time.perf_counter() - started
-done.set()
-sampler.join()
-with open("/proc/self/status") as handle:
-    own = next(int(line.split()[1]) for line in handle if line.startswith("VmHWM:")) / 2**20
-print(json.dumps({{"seconds": elapsed, "peak_rss_gb": own, "peak_tree_pss_gb": max(peak[0], tree_pss_gib())}}))
-"""
+def _measured(arguments: list[str]) -> dict:
+    return _python(f"from nftsm.studies.bench import measure_command; measure_command({arguments!r})")
 
 
 def monte_carlo(runs: int = 10_000, workers: tuple[int | None, ...] = (None, 2)) -> dict:
@@ -284,12 +290,12 @@ def monte_carlo(runs: int = 10_000, workers: tuple[int | None, ...] = (None, 2))
     out: dict = {"runs": runs}
     with tempfile.TemporaryDirectory(prefix="nftsm-bench-") as folder:
         warm = ["sweep", "paper-monte-carlo", "--limit", "20", "--out", str(Path(folder) / "warm"), "--no-figures", "--quiet"]
-        _python(_SWEEP.format(arguments=warm))
+        _measured(warm)
         for count in workers:
             name = "in_process" if count is None else f"workers_{count}"
             arguments = ["sweep", "paper-monte-carlo", "--limit", str(runs), "--out", str(Path(folder) / name),
                          "--no-figures", "--quiet", *(["--workers", str(count)] if count else [])]
-            measured = _python(_SWEEP.format(arguments=arguments))
+            measured = _measured(arguments)
             out[name] = {**measured, "runs_per_s": runs / measured["seconds"]}
     return out
 
