@@ -18,7 +18,7 @@ from nftsm.cli.boundary import UserError
 @click.argument("sweep_file", metavar="SWEEP")
 @click.option("--out", "out", type=click.Path(file_okay=False, path_type=Path), required=True, help="Output folder.")
 @click.option("--limit", type=click.IntRange(min=1), default=None, help="Run only the first N runs.")
-@click.option("--chunk-size", type=click.IntRange(min=1), default=100, show_default=True, help="Runs per task and per part file.")
+@click.option("--chunk-size", type=click.IntRange(min=1), default=128, show_default=True, help="Runs per task and per part file.")
 @click.option("--resume", is_flag=True, help="Continue an interrupted sweep in --out; finished runs are not redone.")
 @click.option("--overwrite", is_flag=True, help="Discard the sweep results already in --out.")
 @click.option("--workers", type=click.IntRange(min=1), default=None, help="Run on a local Dask cluster of N worker processes.")

@@ -85,10 +85,15 @@ def rbf_output_and_rates(weights, rates, start, stop, error, gain):
     """
     estimate = 0.0
     for j in range(start, stop):
-        activation = rates[j]
-        estimate += weights[j] * activation
-        rates[j] = gain * activation * error
+        estimate, rates[j] = rbf_node(estimate, weights[j], rates[j], error, gain)
     return estimate
+
+
+@compiled
+def rbf_node(estimate, weight, activation, error, gain):
+    r"""One node of eqs (20)/(23) and (25): ``estimate`` plus the node's term
+    :math:`\hat w_{ij} h_{ij}`, and the node's weight rate :math:`F_i h_{ij} e_i`."""
+    return estimate + weight * activation, gain * activation * error
 
 
 @compiled

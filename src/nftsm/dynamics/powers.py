@@ -29,8 +29,9 @@ def sig_power(x: float, exponent: float) -> float:
     float
         ``sign(x) * |x|**a``; exactly 0 for ``x == 0``.
     """
+    magnitude = math.pow(abs(x), exponent)  # one power for either sign: a lane loop computes it once, not once per branch
     if x > 0.0:
-        return math.pow(x, exponent)
+        return magnitude
     if x < 0.0:
-        return -math.pow(-x, exponent)
+        return -magnitude
     return 0.0 * x

@@ -117,14 +117,23 @@ def plant_rate_with_trig(tau_d, state, cos_theta, sin_theta, u1, u2, params, rat
         rate[4] = y_ddot
         rate[5] = theta_ddot
         return
-    rate[0], rate[1], rate[2] = kinematics_with_trig(cos_theta, sin_theta, state[3], state[4])
+    rate[0], rate[1], rate[2], rate[3], rate[4] = reduced_plant_rate_with_trig(
+        cos_theta, sin_theta, state[3], state[4], u1, u2, tau_d1, tau_d2, tau_d3, R, r, m, I, params[L.P_DIST_MASK] != 0.0
+    )
+
+
+@compiled
+def reduced_plant_rate_with_trig(cos_theta, sin_theta, v, w, u1, u2, tau_d1, tau_d2, tau_d3, R, r, m, I, disturbed):
+    """Rate ``(x', y', theta', v', w')`` of the reduced plant, eq (4) with eqs (14)-(15), under the
+    torques ``u1, u2`` and the disturbance ``tau_d`` (added only when ``disturbed``), given the
+    heading's cosine and sine."""
+    x_rate, y_rate, theta_rate = kinematics_with_trig(cos_theta, sin_theta, v, w)
     a_v, a_w = speed_acceleration(u1, u2, R, r, m, I)
-    if params[L.P_DIST_MASK] != 0.0:
+    if disturbed:
         d_v, d_w = disturbance_acceleration_with_trig(cos_theta, sin_theta, tau_d1, tau_d2, tau_d3, m, I)
         a_v += d_v
         a_w += d_w
-    rate[3] = a_v
-    rate[4] = a_w
+    return x_rate, y_rate, theta_rate, a_v, a_w
 
 
 @compiled
@@ -190,6 +199,41 @@ def _saturate(value, limit):
 
 
 @compiled
+def speed_errors(x, y, theta, cos_theta, sin_theta, v, w, reference, k1, k2, k3, exact, ideal_velocity):
+    """The kinematic loop at one instant: pose error (5), kinematic law (7), speed error (13) and
+    the rate of ``V_c`` with eq (6).
+
+    ``reference`` is :func:`reference_at` of the time; ``exact`` (1 or 0) keeps or drops the
+    reference's own rates in ``V_c'`` (docs/paper-decisions.md#d6); under ``ideal_velocity``
+    the robot moves at the commanded speeds. Returns ``(x_e, y_e, theta_e, v_c, w_c, v, w, e1,
+    e2, v_c', w_c')``, ``v, w`` the speeds the loop runs on.
+    """
+    x_r, y_r, theta_r, v_r, w_r, v_r_rate, w_r_rate = reference
+    x_e, y_e, theta_e = pose_error_with_trig(x, y, theta, cos_theta, sin_theta, x_r, y_r, theta_r)
+    v_c, w_c = backstepping_velocity(x_e, y_e, theta_e, v_r, w_r, k1, k2, k3)
+    if ideal_velocity:
+        v = v_c  # ideal velocity tracking: the robot moves at the commanded speeds
+        w = w_c
+    e1 = v - v_c
+    e2 = w - w_c
+    x_e_rate, y_e_rate, theta_e_rate = pose_error_rate(x_e, y_e, theta_e, v, w, v_r, w_r)
+    v_c_rate, w_c_rate = backstepping_velocity_rate(
+        x_e, y_e, theta_e, x_e_rate, y_e_rate, theta_e_rate, v_r, exact * v_r_rate, exact * w_r_rate, k1, k2, k3
+    )
+    return x_e, y_e, theta_e, v_c, w_c, v, w, e1, e2, v_c_rate, w_c_rate
+
+
+@compiled
+def commanded_torques(acc1, acc2, delta_hat1, delta_hat2, R, r, m, I, limit):
+    """The model inversion of eq (19), ``tau = E^-1 (V_c' + e*' - delta_hat)``, then the torque
+    limit: returns ``(tau1_cmd, tau2_cmd, tau1, tau2)``, the commanded and the applied torques.
+
+    ``acc1, acc2`` are ``V_c' + e*'``; ``R, r, m, I`` the controller's model of the robot."""
+    tau1_cmd, tau2_cmd = torque_for_acceleration(acc1 - delta_hat1, acc2 - delta_hat2, R, r, m, I)
+    return tau1_cmd, tau2_cmd, _saturate(tau1_cmd, limit), _saturate(tau2_cmd, limit)
+
+
+@compiled
 def control_law(law, t, reference, x, y, theta, v, w, controller_state, params, controller_rate, signals):
     """:func:`control_law_with_trig` with the measured heading's :func:`heading_trig` computed here."""
     cos_theta, sin_theta = heading_trig(theta, params)
@@ -237,21 +281,10 @@ def control_law_with_trig(law, t, reference, x, y, theta, cos_theta, sin_theta, 
         ``kinematic_only``).
     """
     x_r, y_r, theta_r, v_r, w_r, v_r_rate, w_r_rate = reference
-    k1 = params[L.P_K1]
-    k2 = params[L.P_K2]
-    k3 = params[L.P_K3]
     ideal_velocity = params[L.P_IDEAL_VELOCITY] != 0.0
-    x_e, y_e, theta_e = pose_error_with_trig(x, y, theta, cos_theta, sin_theta, x_r, y_r, theta_r)
-    v_c, w_c = backstepping_velocity(x_e, y_e, theta_e, v_r, w_r, k1, k2, k3)
-    if ideal_velocity:
-        v = v_c  # ideal velocity tracking: the robot moves at the commanded speeds
-        w = w_c
-    e1 = v - v_c
-    e2 = w - w_c
-    x_e_rate, y_e_rate, theta_e_rate = pose_error_rate(x_e, y_e, theta_e, v, w, v_r, w_r)
-    exact = params[L.P_VC_RATE_EXACT]
-    v_c_rate, w_c_rate = backstepping_velocity_rate(
-        x_e, y_e, theta_e, x_e_rate, y_e_rate, theta_e_rate, v_r, exact * v_r_rate, exact * w_r_rate, k1, k2, k3
+    x_e, y_e, theta_e, v_c, w_c, v, w, e1, e2, v_c_rate, w_c_rate = speed_errors(
+        x, y, theta, cos_theta, sin_theta, v, w, reference, params[L.P_K1], params[L.P_K2], params[L.P_K3],
+        params[L.P_VC_RATE_EXACT], ideal_velocity,
     )
 
     nodes = int(params[L.P_NODES])
@@ -289,10 +322,8 @@ def control_law_with_trig(law, t, reference, x, y, theta, cos_theta, sin_theta, 
     model_I = params[L.P_MODEL_INERTIA]
     delta_hat1 += observer1
     delta_hat2 += observer2
-    tau1_cmd, tau2_cmd = torque_for_acceleration(acc1 - delta_hat1, acc2 - delta_hat2, model_R, model_r, model_m, model_I)
-    limit = params[L.P_TORQUE_LIMIT]
-    tau1 = _saturate(tau1_cmd, limit)
-    tau2 = _saturate(tau2_cmd, limit)
+    tau1_cmd, tau2_cmd, tau1, tau2 = commanded_torques(acc1, acc2, delta_hat1, delta_hat2, model_R, model_r, model_m, model_I,
+                                                       params[L.P_TORQUE_LIMIT])
     if observer_gain != 0.0:
         applied1, applied2 = speed_acceleration(tau1, tau2, model_R, model_r, model_m, model_I)
         controller_rate[z] = disturbance_observer_rate(observer1, applied1, observer_gain)

@@ -24,6 +24,7 @@ import numpy as np
 from nftsm.budget import check_memory
 from nftsm.errors import SimulationDiverged
 from nftsm.kernel import layout as L
+from nftsm.kernel.lockstep import LANES, lockstep_key, rk4_lockstep_metrics
 from nftsm.kernel.lowering import build_parameters, initial_state
 from nftsm.kernel.online_metrics import RUN_METRIC_NAMES, RUN_METRICS
 from nftsm.kernel.rk4 import STATUS_OK, rk4_robots, rk4_robots_metrics
@@ -175,7 +176,7 @@ def _run_chunk(chunk, p_len, n_len, n_steps, buffers, consume):
 
 
 def simulate_metrics(scenarios: Sequence[Scenario], threads: int | None = None, pose_tolerance: float = 1e-2,
-                     speed_tolerance: float = 1e-3, chattering_grid: float = 1e-3) -> list[dict[str, float]]:
+                     speed_tolerance: float = 1e-3, chattering_grid: float = 1e-3, lockstep: bool = True) -> list[dict[str, float]]:
     """Simulate each scenario (compiled, in parallel) and return its :func:`~nftsm.metrics.summary_metrics`.
 
     Runs of the compiled path keep no trace: their metrics are accumulated as they are
@@ -193,6 +194,10 @@ def simulate_metrics(scenarios: Sequence[Scenario], threads: int | None = None, 
         Cap on numba's threads (default: all).
     pose_tolerance, speed_tolerance, chattering_grid : float
         As :func:`~nftsm.metrics.summary_metrics`.
+    lockstep : bool
+        Run robots that can in lockstep (:mod:`nftsm.kernel.lockstep`): at least
+        :data:`~nftsm.kernel.lockstep.LANES` of one shape, time step and reference. Their rows
+        are the same bit for bit either way; False runs every robot on its own (for comparisons).
 
     Returns
     -------
@@ -210,7 +215,7 @@ def simulate_metrics(scenarios: Sequence[Scenario], threads: int | None = None, 
     with _numba_threads(threads):
         for (_, p_len, n_len, n_steps, _), members in _compiled_groups(scenarios, slow):
             for start in range(0, len(members), METRICS_CHUNK):
-                _run_metrics_chunk(members[start:start + METRICS_CHUNK], p_len, n_len, n_steps, tolerances, rows)
+                _run_metrics_chunk(members[start:start + METRICS_CHUNK], p_len, n_len, n_steps, tolerances, rows, lockstep)
     return rows
 
 
@@ -225,8 +230,30 @@ def _diverged_row(time: float) -> dict[str, float]:
     return row
 
 
-def _run_metrics_chunk(chunk, p_len, n_len, n_steps, tolerances, rows):
-    """One :func:`~nftsm.kernel.rk4.rk4_robots_metrics` call; writes each robot's row into ``rows``."""
+def _lockstep_groups(params: np.ndarray, law, lockstep: bool) -> list[tuple]:
+    """The chunk's rows as ``[(shape, row indices)]``: robots that share a
+    :func:`~nftsm.kernel.lockstep.lockstep_key` run in lockstep (``shape``, a
+    :class:`~nftsm.kernel.lockstep.LaneShape`) when there are at least
+    :data:`~nftsm.kernel.lockstep.LANES` of them; the others one by one (``shape`` None)."""
+    keys = [lockstep_key(row, law) if lockstep else None for row in params]
+    groups: dict = {}
+    for row, key in enumerate(keys):
+        groups.setdefault(key, []).append(row)
+    scalar = groups.pop(None, [])
+    out = []
+    for key, members in groups.items():
+        if len(members) >= LANES:
+            out.append((key[0], np.array(members)))
+        else:
+            scalar += members
+    if scalar:
+        out.append((None, np.array(sorted(scalar))))
+    return out
+
+
+def _run_metrics_chunk(chunk, p_len, n_len, n_steps, tolerances, rows, lockstep=True):
+    """The chunk's robots in lockstep (:func:`~nftsm.kernel.lockstep.rk4_lockstep_metrics`) where
+    they can, else :func:`~nftsm.kernel.rk4.rk4_robots_metrics`; writes each robot's row into ``rows``."""
     count = len(chunk)
     pose_tolerance, speed_tolerance, chattering_grid = tolerances
     params, states0, law = _chunk_inputs(chunk, p_len, n_len)
@@ -236,7 +263,15 @@ def _run_metrics_chunk(chunk, p_len, n_len, n_steps, tolerances, rows):
                          for dt in dts]).reshape(count, 4)
     metrics = np.empty((count, RUN_METRICS))
     statuses, final_steps, final_states = _chunk_outputs(count, n_len)
-    rk4_robots_metrics(law, params, states0, n_steps, settings, metrics, statuses, final_steps, final_states)
+    outputs = (metrics, statuses, final_steps, final_states)
+    for shape, members in _lockstep_groups(params, chunk[0][2].controller.law, lockstep):
+        selected = [array[members] for array in (params, states0, settings)] + [array[members] for array in outputs]
+        if shape is None:
+            rk4_robots_metrics(law, *selected[:2], n_steps, *selected[2:])
+        else:
+            rk4_lockstep_metrics(shape, *selected[:2], n_steps, *selected[2:])
+        for array, result in zip(outputs, selected[3:]):
+            array[members] = result
     for row, (_, index, scenario, _) in enumerate(chunk):
         if statuses[row] != STATUS_OK:
             rows[index] = _diverged_row(_divergence(int(statuses[row]), final_steps[row], final_states[row], scenario).time)

@@ -191,7 +191,61 @@ def batch_throughput(sizes=(1, 100, 1000, 10000), duration: float = 1.0) -> dict
     return {"duration_s": duration, "threads": threads,
             "kernel_robot_steps_per_s": kernel,
             "kernel_robot_steps_per_s_per_core": {n: rate / min(threads, int(n)) for n, rate in kernel.items()},
-            "end_to_end_robot_steps_per_s": end_to_end}
+            "end_to_end_robot_steps_per_s": end_to_end,
+            **metrics_kernels([n for n in sizes if n >= 1000], duration)}
+
+
+def metrics_kernels(sizes=(1000,), duration: float = 1.0) -> dict:
+    """Robot-steps per second per core of the metrics-only kernels, one by one and in lockstep.
+
+    The robots of :func:`batch_throughput`, in both maths modes. ``metrics_kernel`` times
+    :func:`nftsm.kernel.rk4.rk4_robots_metrics` (each robot's whole run in one ``prange``
+    iteration); ``lockstep`` times :func:`nftsm.kernel.lockstep.rk4_lockstep_metrics` (chunks of
+    :data:`~nftsm.kernel.lockstep.LANES` robots in lockstep, one chunk per ``prange`` iteration)
+    on the same arrays, which give the same bits. Best of 3; per core is the rate over numba's
+    threads. ``lockstep_over_metrics_kernel`` is the ratio of the two, per mode and size.
+    """
+    import numba
+
+    from nftsm.kernel.lockstep import lane_shape, rk4_lockstep_metrics
+    from nftsm.kernel.lowering import build_parameters, initial_state
+    from nftsm.kernel.online_metrics import RUN_METRICS
+    from nftsm.kernel.rk4 import rk4_robots_metrics
+    from nftsm.metrics import run_settings
+    from nftsm.scenario.schema import load_scenario
+
+    threads = numba.get_num_threads()
+    out: dict = {"metrics_kernel_robot_steps_per_s_per_core": {}, "lockstep_robot_steps_per_s_per_core": {},
+                 "lockstep_over_metrics_kernel": {}}
+    for math_mode in ("libm", "fast"):
+        base = load_scenario("paper-sine", {"simulation.duration": duration, "disturbance.kind": "paper",
+                                            "simulation.math": math_mode})
+        n_steps = base.simulation.n_steps
+        law = base.controller.law
+        for kind in out:
+            out[kind][math_mode] = {}
+        for n in sizes:
+            scenarios = [base.with_overrides({"estimator.seed": i, "initial_error.speed": [0.1 + 1e-4 * (i % 100), 0.2],
+                                              "mismatch.m": 0.9 + 0.2 * (i % 7) / 6}) for i in range(n)]
+            params = np.stack([build_parameters(s) for s in scenarios])
+            states0 = np.stack([initial_state(s, p) for s, p in zip(scenarios, params)])
+            dt = base.simulation.dt
+            settings = np.tile(run_settings(dt, 0.0, n_steps * dt, 1e-2, 1e-3, 1e-3, n_steps + 1), (n, 1))
+
+            def outputs():
+                return (np.empty((n, RUN_METRICS)), np.zeros(n, dtype=np.int64), np.zeros(n, dtype=np.int64),
+                        np.empty_like(states0))
+
+            one_by_one = functools.partial(rk4_robots_metrics, law.function_pointer(), params, states0, n_steps, settings, *outputs())
+            lockstep = functools.partial(rk4_lockstep_metrics, lane_shape(params[0], law), params, states0, n_steps, settings,
+                                         *outputs())
+            one_by_one()  # compile or load the caches
+            lockstep()
+            rates = [n * n_steps / best_time(run, 3) / threads for run in (one_by_one, lockstep)]
+            out["metrics_kernel_robot_steps_per_s_per_core"][math_mode][str(n)] = rates[0]
+            out["lockstep_robot_steps_per_s_per_core"][math_mode][str(n)] = rates[1]
+            out["lockstep_over_metrics_kernel"][math_mode][str(n)] = rates[1] / rates[0]
+    return out
 
 
 def _python(code: str, env: dict | None = None, timeout: float = 3600) -> dict:
@@ -281,7 +335,7 @@ def monte_carlo(runs: int = 10_000, workers: tuple[int | None, ...] = (None, 2))
     """The shipped ``paper-monte-carlo`` sweep of ``runs`` runs, in process and on ``workers`` Dask workers.
 
     Each is a fresh process running ``nftsm sweep paper-monte-carlo --limit runs --no-figures
-    --quiet`` (caches warm: a 20-run sweep first). Reported per mode: wall time of the sweep
+    --quiet`` (caches warm: a 128-run sweep first, which compiles the lockstep kernel). Reported per mode: wall time of the sweep
     command inside that process, runs per second, the process's peak resident memory
     (``peak_rss_gb``, GiB: the kernel's ``VmHWM`` of the process) and the peak proportional set
     size of the process and its children together (``peak_tree_pss_gb``: with Dask, the main
@@ -289,7 +343,7 @@ def monte_carlo(runs: int = 10_000, workers: tuple[int | None, ...] = (None, 2))
     """
     out: dict = {"runs": runs}
     with tempfile.TemporaryDirectory(prefix="nftsm-bench-") as folder:
-        warm = ["sweep", "paper-monte-carlo", "--limit", "20", "--out", str(Path(folder) / "warm"), "--no-figures", "--quiet"]
+        warm = ["sweep", "paper-monte-carlo", "--limit", "128", "--out", str(Path(folder) / "warm"), "--no-figures", "--quiet"]
         _measured(warm)
         for count in workers:
             name = "in_process" if count is None else f"workers_{count}"
@@ -352,6 +406,8 @@ def scalar_floor(steps: int = 20_000, repeat: int = 5, calls: dict | None = None
 TARGETS = {
     "single_run.nftsm_ms": ("<=", 10.0),
     "batch.kernel_robot_steps_per_s_per_core.1000": (">=", 3e6),
+    "batch.lockstep_robot_steps_per_s_per_core.libm.1000": (">=", 3e6),
+    "batch.lockstep_robot_steps_per_s_per_core.fast.1000": (">=", 3e6),
     "batch.end_to_end_robot_steps_per_s.2000": (">=", 2e6),
     "monte_carlo.in_process.seconds": ("<=", 60.0),
     "monte_carlo.workers_2.seconds": ("<=", 60.0),

@@ -1,0 +1,494 @@
+"""Batches in lockstep: a chunk of robots advances together, one RK4 step at a time.
+
+The chunk's state is held in structure-of-arrays form, ``(n, lanes)``: row ``k`` is component
+``k`` of every robot. Each right-hand-side evaluation is one loop over the robots (the *lane
+loop*) whose body is the closed loop of :func:`nftsm.kernel.closed_loop.control_law_with_trig`
+for one robot, made of the same scalar functions (:func:`~nftsm.kernel.closed_loop.speed_errors`,
+:func:`~nftsm.control.rbf.rbf_activation`, :func:`~nftsm.control.rbf.rbf_node`, the law's own
+speed-loop function, :func:`~nftsm.kernel.closed_loop.commanded_torques`,
+:func:`~nftsm.kernel.closed_loop.reduced_plant_rate_with_trig`), which LLVM inlines. Nothing of
+the maths is written here.
+
+What makes LLVM vectorise that loop (measured in ``docs/performance.md``, "Lockstep lane loop"):
+
+- it is innermost: the RBF's nodes are unrolled and the law is called directly, both fixed by
+  a kernel compiled per :class:`LaneShape` (the kind of law, the node count, the maths mode,
+  ...), as kernel factories do;
+- its arrays carry LLVM's ``noalias`` (:class:`NoAliasCompiler`): without it LLVM gives up on
+  the run-time overlap checks of 20-odd streams;
+- the law's array arguments (its state, settings, rates and outputs) are small arrays on the
+  stack (:func:`stack_vector`), which LLVM turns into registers once the law is inlined.
+
+Parameters stay per robot (rows of the transposed parameter block), so a chunk may mix
+masses, gains, disturbances and initial states; what must be common to a chunk is its
+:class:`LaneShape`, its time step and its reference (:func:`lockstep_key`).
+
+The arithmetic of a lane is the arithmetic of a single run, in the same order, without
+fast-math flags, so each robot's states and metrics are **bit-identical** to
+:func:`nftsm.kernel.rk4.rk4_metrics` of the same scenario, whatever the chunk and its place
+(tested). Whether the loop vectorised is visible in the compiled IR (:func:`lane_loop_ir`,
+asserted by the tests): under ``simulation.math = "fast"`` its body has no call and runs on
+``<4 x double>``; under ``"libm"`` the C library's functions stay scalar calls.
+"""
+
+from __future__ import annotations
+
+import functools
+import hashlib
+import importlib.util
+import inspect
+import os
+import re
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from llvmlite import ir
+from numba import njit, prange, types
+from numba.core import cgutils
+from numba.core.compiler import Compiler
+from numba.extending import intrinsic
+
+from nftsm.kernel import layout as L
+from nftsm.kernel.closed_loop import disturbance_at, reference_at
+from nftsm.kernel.jit import source_digest
+from nftsm.kernel.online_metrics import RUN_SLOTS, run_finish, run_start, run_update
+from nftsm.kernel.rk4 import STATUS_OK, STATUS_SINGULAR, state_status
+from nftsm.result import write_atomic
+
+LANES = 64
+"""Robots per chunk: a lane loop of 64 runs at the speed of 2048 (docs/performance.md, (f))."""
+
+RECORD_ROWS = 7
+"""What a record keeps of each robot for the metrics: ``x_e, y_e, theta_e, e1, e2, tau1, tau2``."""
+
+
+class NoAliasCompiler(Compiler):
+    """numba's pipeline with ``Flags.noalias``: LLVM ``noalias`` on every array argument's data.
+
+    A promise, not a check: the arrays passed to a lane loop never overlap (each is its own
+    allocation in :func:`run_chunk`'s source).
+    """
+
+    def __init__(self, typingctx, targetctx, library, args, return_type, flags, locals):
+        flags.noalias = True
+        super().__init__(typingctx, targetctx, library, args, return_type, flags, locals)
+
+
+@intrinsic
+def stack_vector(typingctx, size):
+    """A float64 array of ``size`` (a literal int) values on the stack of the calling function.
+
+    No allocation and no reference count: once the function that indexes it is inlined with
+    constant indices, LLVM keeps its values in registers. Its contents start undefined, and it
+    lives only as long as the calling function's frame; a lane loop reuses it on every lane.
+    """
+    if not isinstance(size, types.IntegerLiteral):
+        return None
+    count = size.literal_value
+    array_type = types.Array(types.float64, 1, "C")
+
+    def codegen(context, builder, signature, args):
+        data = cgutils.alloca_once(builder, ir.DoubleType(), size=max(count, 1))
+        array = context.make_array(array_type)(context, builder)
+        intp = context.get_value_type(types.intp)
+        context.populate_array(
+            array, data=data, shape=[ir.Constant(intp, count)], strides=[ir.Constant(intp, 8)],
+            itemsize=ir.Constant(intp, 8), meminfo=None,
+        )
+        return array._getvalue()
+
+    return array_type(size), codegen
+
+
+@dataclass(frozen=True)
+class LaneShape:
+    """What a lockstep kernel is compiled for: everything that decides the lane loop's code.
+
+    Attributes
+    ----------
+    law : str
+        The speed-loop law's name (:mod:`nftsm.control.registry`).
+    law_settings, law_states : int
+        Lengths of the law's lowered settings and of its own state.
+    law_offset : int
+        Where its settings start in the parameter vector.
+    nodes : int
+        RBF nodes per channel (the state keeps ``2 * nodes`` weights).
+    rbf : bool
+        Whether the estimator is the paper's RBF networks (else none).
+    kernel : int
+        The RBF kernel code.
+    centres_offset : int
+        Where the RBF centres start in the parameter vector.
+    fast : bool
+        ``simulation.math == "fast"``.
+    disturbed : bool
+        Whether a disturbance acts on the plant.
+    """
+
+    law: str
+    law_settings: int
+    law_states: int
+    law_offset: int
+    nodes: int
+    rbf: bool
+    kernel: int
+    centres_offset: int
+    fast: bool
+    disturbed: bool
+
+    @property
+    def state_length(self) -> int:
+        return L.state_length(L.PLANT_REDUCED, self.nodes, self.law_states)
+
+
+def lane_shape(params: np.ndarray, law) -> LaneShape | None:
+    """The :class:`LaneShape` of a lowered scenario, or None where the lockstep kernel does not apply.
+
+    It applies to continuous control of the reduced plant with a compiled law that commands
+    torques, no disturbance observer, and either the paper's RBF networks (input ``e``) or no
+    estimator. The rest (sampled control, sensor noise, delay, the full plant, estimator inputs
+    other than ``e``, ``kinematic_only``, ``nftsm_robust``, plain-Python laws) runs on
+    :func:`nftsm.kernel.rk4.rk4_robots_metrics`.
+    """
+    estimator = int(params[L.P_EST_KIND])
+    paper_network = int(params[L.P_EST_INPUTS]) == 1 and int(params[L.P_EST_INPUT_0]) == L.INPUT_E
+    if (params[L.P_PLANT_KIND] != L.PLANT_REDUCED or params[L.P_CONTROL_SAMPLED] != 0.0
+            or params[L.P_IDEAL_VELOCITY] != 0.0 or params[L.P_OBSERVER_GAIN] != 0.0
+            or not law.compiled or not hasattr(law.speed_loop, "py_func")
+            or not (estimator == L.EST_NONE or (estimator == L.EST_RBF and paper_network))):
+        return None
+    return LaneShape(
+        law=law.name, law_settings=int(params[L.P_LAW_SETTINGS]), law_states=int(params[L.P_LAW_STATES]),
+        law_offset=int(params[L.P_LAW_OFFSET]), nodes=int(params[L.P_NODES]), rbf=estimator == L.EST_RBF,
+        kernel=int(params[L.P_KERNEL]), centres_offset=int(params[L.P_CENTRES_OFFSET]),
+        fast=bool(params[L.P_MATH] == L.MATH_FAST), disturbed=bool(params[L.P_DIST_MASK] != 0.0),
+    )
+
+
+_REFERENCE_FIELDS = [L.P_REF_KIND, L.P_REF_SPEED, L.P_REF_ANGULAR_SPEED, L.P_REF_AMPLITUDE, L.P_REF_FREQUENCY,
+                     L.P_REF_HEADING, L.P_REF_SIZE, L.P_SPLINE_OFFSET, L.P_SPLINE_SEGMENTS]
+
+
+def lockstep_key(params: np.ndarray, law) -> tuple | None:
+    """Robots with equal keys can share a chunk: the :class:`LaneShape`, the time step, the state
+    bound and the reference (its parameters and spline block, bit for bit). None: not lockstep."""
+    shape = lane_shape(params, law)
+    if shape is None:
+        return None
+    spline = slice(int(params[L.P_SPLINE_OFFSET]), None) if params[L.P_REF_KIND] == _spline_kind() else slice(0, 0)
+    reference = params[_REFERENCE_FIELDS].tobytes() + params[spline].tobytes()
+    return shape, params[L.P_DT], reference
+
+
+def _spline_kind() -> int:
+    from nftsm.dynamics.references import SPLINE
+
+    return SPLINE
+
+
+def _lane_body(shape: LaneShape, record: bool) -> str:
+    """Source of one lane loop: the closed loop of one robot at time ``t``, for lane ``i``."""
+    n = shape.nodes
+    weights1 = L.PLANT_DIM_REDUCED
+    observer = weights1 + 2 * n
+    law_start = observer + L.OBSERVER_STATES
+    lines = [
+        f"for i in range({LANES}):",
+        "    theta = S[2, i]",
+        "    sin_theta, cos_theta = mode_sincos(theta, FAST)",
+        "    x_e, y_e, theta_e, v_c, w_c, v, w, e1, e2, v_c_rate, w_c_rate = speed_errors(",
+        "        S[0, i], S[1, i], theta, cos_theta, sin_theta, S[3, i], S[4, i], reference,",
+        f"        PT[{L.P_K1}, i], PT[{L.P_K2}, i], PT[{L.P_K3}, i], PT[{L.P_VC_RATE_EXACT}, i], False)",
+        "    delta_hat1 = 0.0",
+        "    delta_hat2 = 0.0",
+    ]
+    if shape.rbf:
+        lines.append(f"    width = PT[{L.P_WIDTH}, i]")
+        lines += [f"    h{j} = rbf_activation({'e1' if j < n else 'e2'}, PT[{shape.centres_offset + j}, i], width, KERNEL, FAST)"
+                  for j in range(2 * n)]
+        lines += [f"    gain1 = PT[{L.P_GAIN1}, i]", f"    gain2 = PT[{L.P_GAIN2}, i]"]
+        lines += [f"    delta_hat1, RATE[{weights1 + j}, i] = rbf_node(delta_hat1, S[{weights1 + j}, i], h{j}, e1, gain1)"
+                  for j in range(n)]
+        lines += [f"    delta_hat2, RATE[{weights1 + j}, i] = rbf_node(delta_hat2, S[{weights1 + j}, i], h{j}, e2, gain2)"
+                  for j in range(n, 2 * n)]
+    else:
+        lines += [f"    RATE[{weights1 + j}, i] = 0.0" for j in range(2 * n)]
+    lines += [f"    law_state[{k}] = S[{law_start + k}, i]" for k in range(shape.law_states)]
+    lines += [f"    law_rate[{k}] = 0.0" for k in range(shape.law_states)]
+    lines += [f"    law_settings[{k}] = PT[{shape.law_offset + k}, i]" for k in range(shape.law_settings)]
+    lines += [
+        "    event = LAW(t, e1, e2, law_state, law_settings, law_rate, out)",
+        # the single run adds the disturbance observer's output, 0.0 when it is off: so here
+        # (a -0.0 estimate becomes +0.0 in both)
+        "    delta_hat1 += 0.0",
+        "    delta_hat2 += 0.0",
+        "    tau1_cmd, tau2_cmd, tau1, tau2 = commanded_torques(",
+        "        v_c_rate + out[0], w_c_rate + out[1], delta_hat1, delta_hat2,",
+        f"        PT[{L.P_MODEL_R}, i], PT[{L.P_MODEL_WHEEL_RADIUS}, i], PT[{L.P_MODEL_MASS}, i], PT[{L.P_MODEL_INERTIA}, i],",
+        f"        PT[{L.P_TORQUE_LIMIT}, i])",
+        "    RATE[0, i], RATE[1, i], RATE[2, i], RATE[3, i], RATE[4, i] = reduced_plant_rate_with_trig(",
+        "        cos_theta, sin_theta, S[3, i], S[4, i], tau1, tau2, TD[0, i], TD[1, i], TD[2, i],",
+        f"        PT[{L.P_R}, i], PT[{L.P_WHEEL_RADIUS}, i], PT[{L.P_MASS}, i], PT[{L.P_INERTIA}, i], DISTURBED)",
+        f"    RATE[{observer}, i] = 0.0",
+        f"    RATE[{observer + 1}, i] = 0.0",
+    ]
+    lines += [f"    RATE[{law_start + k}, i] = law_rate[{k}]" for k in range(shape.law_states)]
+    lines.append("    EV[i] = event")
+    if record:
+        lines += [f"    REC[{k}, i] = {name}" for k, name in enumerate(("x_e", "y_e", "theta_e", "e1", "e2", "tau1", "tau2"))]
+    head = [
+        f"law_state = stack_vector({shape.law_states})",
+        f"law_rate = stack_vector({shape.law_states})",
+        f"law_settings = stack_vector({shape.law_settings})",
+        "out = stack_vector(4)",
+    ]
+    body = "\n".join("    " + line for line in head + lines)
+    # row k of a chunk's flat array starts at k * LANES: constant offsets, so LLVM needs no
+    # run-time overlap checks between the rows
+    return re.sub(r"\b(S|PT|TD|RATE|REC)\[(\d+), i\]", lambda m: f"{m[1]}[{int(m[2]) * LANES} + i]", body)
+
+
+def lane_source(shape: LaneShape) -> str:
+    """Source of the two lane loops of a shape: ``lanes`` (rates and events) and
+    ``lanes_record`` (also the record of :data:`RECORD_ROWS`)."""
+    return (f"def lanes(t, reference, S, PT, TD, RATE, EV):\n{_lane_body(shape, False)}\n\n\n"
+            f"def lanes_record(t, reference, S, PT, TD, RATE, EV, REC):\n{_lane_body(shape, True)}\n")
+
+
+# The lane loops of the module being generated. A generated module (:func:`kernel_module`) binds
+# them, then compiles its own copy of :func:`run_chunk` and :func:`run_lanes`, whose source is
+# taken from here; the two functions below are never compiled in this module.
+lanes = lanes_record = None
+
+
+def run_chunk(rows, states0, n_steps, settings, metrics_out, statuses, final_steps, final_states):
+    """Up to :data:`LANES` robots in lockstep: :func:`nftsm.kernel.rk4.rk4_metrics` of each, as one loop.
+
+    The steps of :func:`nftsm.kernel.rk4._advance_span` under continuous control, for all lanes
+    at once: the record at each grid time (the first stage), its metric update, the three other
+    stages, the events and the RK4 update, then the state check. A robot that stops (an event,
+    a non-finite or out-of-bound state) keeps its status, step and state; its lane runs on and
+    is ignored. Arguments as :func:`nftsm.kernel.rk4.rk4_robots_metrics`, for the chunk's rows.
+    """
+    count = rows.shape[0]
+    n = states0.shape[1]
+    # flat (rows, LANES) blocks; lanes past ``count`` repeat the last robot, and are dropped
+    PT = np.empty(rows.shape[1] * LANES)
+    S = np.empty(n * LANES)
+    for i in range(LANES):
+        robot = min(i, count - 1)
+        for k in range(rows.shape[1]):
+            PT[k * LANES + i] = rows[robot, k]
+        for k in range(n):
+            S[k * LANES + i] = states0[robot, k]
+    stage = np.empty(n * LANES)
+    k1 = np.empty(n * LANES)
+    k2 = np.empty(n * LANES)
+    k3 = np.empty(n * LANES)
+    k4 = np.empty(n * LANES)
+    tau_d = np.empty(3 * LANES)
+    tau_d_half = np.empty(3 * LANES)
+    tau_d_next = np.empty(3 * LANES)
+    record = np.empty(RECORD_ROWS * LANES)
+    events = np.empty(LANES)
+    event_sum = np.empty(LANES)
+    column = np.empty(n)
+    alive = np.ones(count, dtype=np.bool_)
+    metrics = np.empty((count, RUN_SLOTS))
+    for i in range(count):
+        run_start(metrics[i], settings[i, 0], settings[i, 1], settings[i, 2], settings[i, 3])
+    dt = rows[0, L.P_DT]
+    half = 0.5 * dt
+    sixth = dt / 6.0
+    first = rows[0]
+    reference = reference_at(0.0, first)
+    _disturbances(0.0, rows, tau_d)
+    for step in range(n_steps + 1):
+        t = step * dt
+        lanes_record(t, reference, S, PT, tau_d, k1, events, record)
+        for i in range(count):
+            if alive[i]:
+                if events[i] != 0.0:
+                    _stop(i, STATUS_SINGULAR, step, S, alive, statuses, final_steps, final_states)
+                else:
+                    run_update(metrics[i], t, record[i], record[LANES + i], record[2 * LANES + i], record[3 * LANES + i],
+                               record[4 * LANES + i], record[5 * LANES + i], record[6 * LANES + i])
+        if step == n_steps or not alive.any():
+            break
+        reference_half = reference_at(t + half, first)
+        _disturbances(t + half, rows, tau_d_half)
+        t_next = (step + 1) * dt
+        reference = reference_at(t_next, first)
+        _disturbances(t_next, rows, tau_d_next)
+        _stage(stage, S, half, k1)
+        lanes(t + half, reference_half, stage, PT, tau_d_half, k2, events)
+        event_sum[:] = events
+        _stage(stage, S, half, k2)
+        lanes(t + half, reference_half, stage, PT, tau_d_half, k3, events)
+        event_sum += events
+        _stage(stage, S, dt, k3)
+        lanes(t_next, reference, stage, PT, tau_d_next, k4, events)
+        event_sum += events
+        for i in range(count):
+            if alive[i] and event_sum[i] != 0.0:
+                _stop(i, STATUS_SINGULAR, step, S, alive, statuses, final_steps, final_states)
+        _combine(S, sixth, k1, k2, k3, k4)
+        for i in range(count):
+            if alive[i]:
+                for k in range(n):
+                    column[k] = S[k * LANES + i]
+                status = state_status(column, rows[i, L.P_STATE_BOUND])
+                if status != STATUS_OK:
+                    _stop(i, status, step + 1, S, alive, statuses, final_steps, final_states)
+        if not alive.any():
+            break
+        tau_d, tau_d_next = tau_d_next, tau_d
+    for i in range(count):
+        if alive[i]:
+            _stop(i, STATUS_OK, n_steps, S, alive, statuses, final_steps, final_states)
+        run_finish(metrics[i], metrics_out[i])
+
+
+def run_lanes(params, states0, n_steps, settings, metrics_out, statuses, final_steps, final_states):
+    """:func:`run_chunk` over chunks of :data:`LANES` robots, the chunks in parallel (threads take chunks, not steps)."""
+    robots = params.shape[0]
+    for chunk in prange((robots + LANES - 1) // LANES):
+        a = chunk * LANES
+        b = min(a + LANES, robots)
+        run_chunk(params[a:b], states0[a:b], n_steps, settings[a:b], metrics_out[a:b], statuses[a:b],
+                  final_steps[a:b], final_states[a:b])
+
+
+_HEADER = """\
+# Generated by nftsm.kernel.lockstep for {shape!r}: do not edit (a new file replaces it).
+from numba import njit, prange
+import numpy as np
+from nftsm.control.rbf import rbf_activation, rbf_node
+from nftsm.control.registry import get_law
+from nftsm.kernel import layout as L
+from nftsm.kernel.closed_loop import (commanded_torques, disturbance_at, reduced_plant_rate_with_trig, reference_at,
+                                      speed_errors)
+from nftsm.kernel.lockstep import LANES, RECORD_ROWS, NoAliasCompiler, stack_vector, _combine, _disturbances, _stage, _stop
+from nftsm.kernel.mathmode import mode_sincos
+from nftsm.kernel.online_metrics import RUN_SLOTS, run_finish, run_start, run_update
+from nftsm.kernel.rk4 import STATUS_OK, STATUS_SINGULAR, state_status
+
+LAW = get_law({law!r}).speed_loop
+FAST = {fast!r}
+KERNEL = {kernel!r}
+DISTURBED = {disturbed!r}
+LANE_OPTIONS = dict(cache=True, error_model="numpy", _nrt=False, pipeline_class=NoAliasCompiler)
+
+
+"""
+
+
+def module_source(shape: LaneShape) -> str:
+    """Source of the generated module of a shape: its lane loops, :func:`run_chunk` and :func:`run_lanes`."""
+    header = _HEADER.format(shape=shape, law=shape.law, fast=bool(shape.fast), kernel=int(shape.kernel),
+                            disturbed=bool(shape.disturbed))
+    return (header + "@njit(**LANE_OPTIONS)\n" + lane_source(shape).replace("\n\n\ndef ", "\n\n\n@njit(**LANE_OPTIONS)\ndef ")
+            + '\n\n@njit(cache=True, error_model="numpy")\n' + inspect.getsource(run_chunk)
+            + '\n\n@njit(cache=True, error_model="numpy", parallel=True)\n' + inspect.getsource(run_lanes))
+
+
+def kernel_directory() -> Path:
+    """Where generated kernels are kept (and numba caches their machine code, beside them):
+    ``$NUMBA_CACHE_DIR/nftsm-lockstep`` if set, else ``$XDG_CACHE_HOME/nftsm/lockstep``
+    (``~/.cache/nftsm/lockstep``)."""
+    if os.environ.get("NUMBA_CACHE_DIR"):
+        return Path(os.environ["NUMBA_CACHE_DIR"]) / "nftsm-lockstep"
+    return Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "nftsm" / "lockstep"
+
+
+@functools.cache
+def kernel_module(shape: LaneShape):
+    """The generated, compiled module of a shape (written and imported once per process).
+
+    Its file name is a digest of its source, of every source file of the package and of the
+    law's code, so an edit of any of them gives a new module (and a fresh compile) instead of a
+    stale cache. The file is written atomically; concurrent processes write the same bytes.
+    """
+    from nftsm.control.registry import get_law
+
+    source = module_source(shape)
+    law_code = getattr(get_law(shape.law).speed_loop, "py_func", None)
+    digest = hashlib.sha1(
+        (source + source_digest(Path(__file__).resolve().parents[1])
+         + repr(law_code.__code__.co_code if law_code else "")).encode()
+    ).hexdigest()[:20]
+    directory = kernel_directory()
+    directory.mkdir(parents=True, exist_ok=True)
+    path = directory / f"lanes_{digest}.py"
+    if not path.exists():
+        write_atomic(path, source)
+    name = f"nftsm_lockstep_{digest}"
+    spec = importlib.util.spec_from_file_location(name, path)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[name] = module  # numba's cached code finds its globals' module by name
+    spec.loader.exec_module(module)
+    return module
+
+
+def lane_loops(shape: LaneShape):
+    """The compiled ``(lanes, lanes_record)`` of a shape."""
+    module = kernel_module(shape)
+    return module.lanes, module.lanes_record
+
+
+def lockstep_kernel(shape: LaneShape):
+    """The parallel kernel of a shape: :func:`run_lanes` of its generated module."""
+    return kernel_module(shape).run_lanes
+
+
+@njit(error_model="numpy")
+def _disturbances(t, rows, out):
+    """Row ``k`` of the flat ``out``: component ``k`` of :func:`~nftsm.kernel.closed_loop.disturbance_at`
+    of ``t`` for each robot of ``rows`` (the padding lanes keep what they had)."""
+    for i in range(rows.shape[0]):
+        out[i], out[LANES + i], out[2 * LANES + i] = disturbance_at(t, rows[i])
+
+
+@njit(error_model="numpy")
+def _stage(stage, S, step, rate):
+    """The RK4 stage state ``S + step * rate``."""
+    for k in range(S.shape[0]):
+        stage[k] = S[k] + step * rate[k]
+
+
+@njit(error_model="numpy")
+def _combine(S, sixth, k1, k2, k3, k4):
+    """The RK4 update ``S += dt/6 (k1 + 2 k2 + 2 k3 + k4)``, as :func:`nftsm.kernel.rk4._advance_span` writes it."""
+    for k in range(S.shape[0]):
+        S[k] += sixth * (k1[k] + 2.0 * k2[k] + 2.0 * k3[k] + k4[k])
+
+
+@njit(error_model="numpy")
+def _stop(i, status, step, S, alive, statuses, final_steps, final_states):
+    """Robot ``i`` ends with ``status`` at grid index ``step`` in its current state (lane ``i`` of ``S``)."""
+    statuses[i] = status
+    final_steps[i] = step
+    for k in range(final_states.shape[1]):
+        final_states[i, k] = S[k * LANES + i]
+    alive[i] = False
+
+
+def rk4_lockstep_metrics(shape: LaneShape, params, states0, n_steps, settings, metrics_out, statuses, final_steps,
+                         final_states) -> None:
+    """:func:`nftsm.kernel.rk4.rk4_robots_metrics` in lockstep, for robots of one :func:`lockstep_key`.
+
+    Same arguments and outputs (``law`` replaced by ``shape``), and the same results bit for bit.
+    """
+    lockstep_kernel(shape)(params, states0, n_steps, settings, metrics_out, statuses, final_steps, final_states)
+
+
+def lane_loop_ir(shape: LaneShape) -> str:
+    """The optimised LLVM IR of the shape's ``lanes`` loop (compiled for the kernel's argument types)."""
+    lanes, _ = lane_loops(shape)
+    if not lanes.signatures:
+        f8 = types.Array(types.float64, 1, "C")
+        lanes.compile((types.float64, types.UniTuple(types.float64, 7), f8, f8, f8, f8, f8))
+    return lanes.inspect_llvm(lanes.signatures[0])

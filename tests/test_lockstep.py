@@ -1,0 +1,131 @@
+"""Batches in lockstep (nftsm.kernel.lockstep): the same robots, the same bits, a vectorised loop."""
+
+import re
+
+import numpy as np
+import pytest
+
+from nftsm.kernel import layout as L
+from nftsm.kernel.lockstep import LANES, lane_loop_ir, lane_shape, lockstep_key, module_source, stack_vector
+from nftsm.scenario.schema import load_scenario
+from nftsm.simulation.batch import _lockstep_groups, simulate_metrics
+
+
+def monte_carlo(count, seed=3, **overrides):
+    """``count`` paper-sine runs of 0.5 s with random disturbance, mismatch and initial errors."""
+    rng = np.random.default_rng(seed)
+    scenarios = []
+    for _ in range(count):
+        scenarios.append(load_scenario("paper-sine", {
+            "simulation.duration": 0.5, "disturbance.kind": "paper",
+            "disturbance.amplitude": [float(a) for a in rng.uniform(0.0, 2.0, 3)],
+            "disturbance.phase": [float(a) for a in rng.uniform(0.0, 2 * np.pi, 3)],
+            "mismatch.m": float(rng.uniform(0.8, 1.2)), "mismatch.I": float(rng.uniform(0.8, 1.2)),
+            "initial_error.pose": [float(v) for v in rng.normal([0.1, -0.2, -0.1], 0.1)],
+            "initial_error.speed": [float(v) for v in rng.uniform([-0.1, 0.0], [0.3, 0.4])],
+            **overrides,
+        }))
+    return scenarios
+
+
+def assert_rows_identical(rows, expected):
+    assert len(rows) == len(expected)
+    for row, reference in zip(rows, expected):
+        assert row.keys() == reference.keys()
+        for key in row:
+            assert row[key] == reference[key] or (np.isnan(row[key]) and np.isnan(reference[key])), key
+
+
+@pytest.mark.parametrize("overrides", [
+    {},  # the paper's law and networks, libm
+    {"simulation.math": "fast"},
+    {"controller.kind": "super_twisting"},  # a law with its own state
+    {"controller.kind": "smc", "estimator.kind": "none"},
+], ids=["nftsm-libm", "nftsm-fast", "super_twisting", "smc-no-estimator"])
+def test_lockstep_rows_equal_the_one_by_one_rows_bit_for_bit(overrides):
+    scenarios = monte_carlo(LANES + 9, **overrides)  # a full chunk and a padded one
+    law = scenarios[0].controller.law
+    from nftsm.kernel.lowering import build_parameters
+
+    groups = _lockstep_groups(np.array([build_parameters(s) for s in scenarios]), law, True)
+    assert [shape is not None for shape, _ in groups] == [True]  # they do run in lockstep
+    assert_rows_identical(simulate_metrics(scenarios), simulate_metrics(scenarios, lockstep=False))
+
+
+def test_a_robot_that_stops_keeps_its_time_and_the_others_run_on():
+    scenarios = monte_carlo(LANES + 1, seed=5)
+    scenarios[7] = scenarios[7].with_overrides({"simulation.state_bound": 0.5})  # |x| passes 0.5 m early
+    scenarios[40] = scenarios[40].with_overrides({"mismatch.m": 1e-9})  # a controller that blows up
+    rows = simulate_metrics(scenarios)
+    assert_rows_identical(rows, simulate_metrics(scenarios, lockstep=False))
+    assert rows[7]["diverged"] == 1.0 and 0.0 < rows[7]["diverged_time"] < 0.5
+    assert sum(row["diverged"] for row in rows) >= 1 and rows[0]["diverged"] == 0.0
+
+
+def test_robots_of_other_shapes_or_references_run_one_by_one():
+    scenarios = monte_carlo(LANES) + monte_carlo(3, **{"reference.amplitude": 0.5}) + [
+        load_scenario("paper-sine", {"simulation.duration": 0.5, "simulation.control": "sampled"})]
+    from nftsm.kernel.lowering import build_parameters
+
+    params = np.array([build_parameters(s) for s in scenarios])
+    groups = _lockstep_groups(params, scenarios[0].controller.law, True)
+    assert len(groups) == 2
+    assert groups[0][1].tolist() == list(range(LANES))
+    assert groups[1][0] is None and groups[1][1].tolist() == [LANES, LANES + 1, LANES + 2, LANES + 3]
+    assert lockstep_key(params[-1], scenarios[-1].controller.law) is None  # sampled control
+    assert lockstep_key(params[0], scenarios[0].controller.law) != lockstep_key(params[LANES], scenarios[0].controller.law)
+    assert_rows_identical(simulate_metrics(scenarios), simulate_metrics(scenarios, lockstep=False))
+
+
+def test_the_fast_lane_loop_is_vectorised_and_calls_nothing_but_intrinsics():
+    params = __import__("nftsm.kernel.lowering", fromlist=["build_parameters"]).build_parameters(
+        load_scenario("paper-sine", {"simulation.math": "fast", "disturbance.kind": "paper"}))
+    shape = lane_shape(params, load_scenario("paper-sine").controller.law)
+    ir = lane_loop_ir(shape)
+    body = ir[ir.index("define"):]
+    body = body[:body.index("\n}\n")]  # the lane loop function itself
+    assert re.search(r"<[48] x double>", body), "the lane loop is no longer vectorised"
+    called = set(re.findall(r"call [^@]*@([\w.$]+)", body))
+    assert all(name.startswith("llvm.") for name in called), called
+    assert "exp" not in "".join(called)  # the RBF's exponentials are inline polynomials under fast
+
+
+def test_the_generated_source_unrolls_the_nodes_and_names_only_package_functions():
+    params = __import__("nftsm.kernel.lowering", fromlist=["build_parameters"]).build_parameters(load_scenario("paper-sine"))
+    shape = lane_shape(params, load_scenario("paper-sine").controller.law)
+    source = module_source(shape)
+    assert source.count("rbf_activation(") == 2 * 2 * shape.nodes  # both channels, in lanes and lanes_record
+    assert "for j" not in source and "range(64)" in source
+    assert "math." not in source  # no equation is written in the generated code
+
+
+def test_shapes_the_lockstep_kernel_does_not_cover():
+    law = load_scenario("paper-sine").controller.law
+    from nftsm.kernel.lowering import build_parameters
+
+    for overrides in ({"simulation.control": "sampled"}, {"robot.plant": "full"}, {"controller.kind": "nftsm_robust"},
+                      {"controller.kind": "kinematic_only"}, {"estimator.inputs": ["e", "v"]}):
+        scenario = load_scenario("paper-sine", overrides)
+        params = build_parameters(scenario)
+        assert lane_shape(params, scenario.controller.law) is None, overrides
+    assert lane_shape(build_parameters(load_scenario("paper-sine")), law) is not None
+
+
+def test_stack_vector_holds_what_is_written():
+    from numba import njit
+
+    @njit
+    def roundtrip(a, b):
+        v = stack_vector(3)
+        v[0] = a
+        v[1] = b
+        v[2] = a * b
+        return v[0] + v[1] + v[2], v.shape[0]
+
+    assert roundtrip(2.0, 5.0) == (17.0, 3)
+
+
+def test_layout_offsets_in_the_generated_source_match_the_layout():
+    params = __import__("nftsm.kernel.lowering", fromlist=["build_parameters"]).build_parameters(load_scenario("paper-sine"))
+    source = module_source(lane_shape(params, load_scenario("paper-sine").controller.law))
+    assert f"PT[{L.P_K1 * LANES} + i]" in source and f"RATE[{4 * LANES} + i]" in source
