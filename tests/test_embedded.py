@@ -25,8 +25,8 @@ from nftsm.scenario.schema import load_scenario
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
 SAMPLED = {"simulation.control": "sampled"}
-LIBM = {"atan2", "cos", "exp", "fmod", "pow", "sin", "sincos", "sqrt", "memcpy", "memset"}
-LIBM_SINGLE = {"atan2f", "cosf", "expf", "fmodf", "powf", "sinf", "sincosf", "sqrtf", "memcpy", "memset"}
+LIBM = {"atan2", "cos", "exp", "fma", "fmod", "pow", "sin", "sincos", "sqrt", "trunc", "memcpy", "memset"}
+LIBM_SINGLE = {"atan2f", "cosf", "expf", "fmaf", "fmodf", "powf", "sinf", "sincosf", "sqrtf", "truncf", "memcpy", "memset"}
 AEABI = re.compile(r"__aeabi_(d(add|sub|mul|div|cmp(eq|ge|gt|lt|le|un))|d2lz|l2d|memcpy8|memclr8|memcpy|memclr)$")
 AEABI_SINGLE = re.compile(r"__aeabi_(f2lz|l2f|memcpy4|memclr4|memcpy|memclr)$")
 """The symbols an object may need: libm and libc's memcpy/memset, and on Cortex-M the

@@ -1,9 +1,12 @@
 """Batches in lockstep (nftsm.kernel.lockstep): the same robots, the same bits, a vectorised loop."""
 
+import math
 import re
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from nftsm.kernel import layout as L
 from nftsm.kernel.lockstep import LANES, lane_loop_ir, lane_shape, lockstep_key, module_source, stack_vector
@@ -129,3 +132,38 @@ def test_layout_offsets_in_the_generated_source_match_the_layout():
     params = __import__("nftsm.kernel.lowering", fromlist=["build_parameters"]).build_parameters(load_scenario("paper-sine"))
     source = module_source(lane_shape(params, load_scenario("paper-sine").controller.law))
     assert f"PT[{L.P_K1 * LANES} + i]" in source and f"RATE[{4 * LANES} + i]" in source
+
+
+@given(st.floats(-3.0, 3.0), st.floats(-3.0, 3.0), st.floats(-7.0, 7.0), st.floats(-1.0, 1.0), st.floats(-1.0, 1.0))
+@settings(max_examples=200, deadline=None)
+def test_an_inlined_twin_computes_what_its_original_computes_bit_for_bit(x, y, theta, v, w):
+    from nftsm.kernel.closed_loop import speed_errors
+    from nftsm.kernel.mathmode import inlined_twin
+
+    reference = (0.1, 0.2, 0.3, 1.0, 0.5, 0.05, -0.02)
+    arguments = (x, y, theta, math.cos(theta), math.sin(theta), v, w, reference, 2.0, 3.0, 4.0, 1.0, False, False)
+    assert inlined_twin(speed_errors)(*arguments) == speed_errors(*arguments)
+
+
+def test_the_fast_twin_of_a_law_takes_fastmaths_power():
+    from nftsm.control.nftsm import nftsm_reaching_law
+    from nftsm.dynamics.powers import sig_power
+    from nftsm.kernel import fastmath
+    from nftsm.kernel.mathmode import fast_twin
+
+    twin = fast_twin(nftsm_reaching_law)
+    assert twin.py_func.__globals__["sig_power"] is fastmath.sig_power
+    assert nftsm_reaching_law.py_func.__globals__["sig_power"] is sig_power  # the original is untouched
+    for e in (0.3, -0.02, 1e-9, 0.0):
+        assert twin(e, 1.0, 1.0, 7.0, 5.0, 1.0, 3.0) == pytest.approx(nftsm_reaching_law(e, 1.0, 1.0, 7.0, 5.0, 1.0, 3.0),
+                                                                     rel=1e-14, abs=1e-300)
+
+
+def test_the_sweep_commands_default_chunk_is_the_sweeps_default():
+    from click.testing import CliRunner
+
+    from nftsm.cli.main import main
+    from nftsm.studies.sweep import DEFAULT_CHUNK_SIZE
+
+    assert DEFAULT_CHUNK_SIZE % LANES == 0
+    assert f"default: {DEFAULT_CHUNK_SIZE};" in CliRunner().invoke(main, ["sweep", "--help"]).output

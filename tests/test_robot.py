@@ -100,3 +100,49 @@ def test_wrap_angle():
     assert wrap_angle(math.pi) == pytest.approx(-math.pi)
     assert wrap_angle(3 * math.pi / 2) == pytest.approx(-math.pi / 2)
     assert wrap_angle(-0.1) == pytest.approx(-0.1)
+
+
+def _same_float(a, b):
+    return (a == b and math.copysign(1.0, a) == math.copysign(1.0, b)) or (math.isnan(a) and math.isnan(b))
+
+
+@given(st.floats(min_value=-1e15, max_value=1e15, allow_nan=False))
+def test_positive_modulo_is_pythons_modulo_bit_for_bit(x):
+    from nftsm.kernel.fastmath import positive_modulo
+
+    for y in (2.0 * math.pi, 1.0, 0.3):
+        if abs(x / y) < 2.0 ** 48:  # its documented range (NaN from 2**49 up)
+            assert _same_float(positive_modulo(x, y), x % y), (x, y)
+
+
+@given(st.integers(min_value=-10**6, max_value=10**6), st.sampled_from([0.0, 5e-324, -5e-324, 1e-16, -1e-16]))
+def test_positive_modulo_at_and_next_to_multiples_of_the_period(k, offset):
+    from nftsm.kernel.fastmath import positive_modulo
+
+    y = 2.0 * math.pi
+    for x in (k * y + offset, math.nextafter(k * y, math.inf), math.nextafter(k * y, -math.inf)):
+        assert _same_float(positive_modulo(x, y), x % y), x
+
+
+@given(st.floats(min_value=-1e15, max_value=1e15, allow_nan=False))
+def test_wrap_angle_out_of_range_is_the_modulo_formula_bit_for_bit(angle):
+    expected = angle if -math.pi <= angle < math.pi else (angle + math.pi) % (2.0 * math.pi) - math.pi
+    assert _same_float(wrap_angle(angle), expected)
+
+
+def test_wrap_angle_of_a_heading_past_all_precision_or_not_finite_is_nan():
+    for angle in (1e16, -1e30, math.inf, -math.inf, math.nan):
+        assert math.isnan(wrap_angle(angle)), angle
+
+
+@given(st.floats(min_value=-1e6, max_value=1e6), st.floats(min_value=-1e6, max_value=1e6), st.floats(min_value=-1e12, max_value=1e12))
+def test_fused_multiply_add_rounds_once(a, b, c):
+    from fractions import Fraction
+
+    from numba import njit
+
+    from nftsm.kernel.fastmath import fused_multiply_add
+
+    fma = njit(lambda a, b, c: fused_multiply_add(a, b, c))
+    exact = Fraction(a) * Fraction(b) + Fraction(c)
+    assert fma(a, b, c) == float(exact)  # float(Fraction) rounds to nearest, once

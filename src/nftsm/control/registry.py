@@ -152,27 +152,40 @@ class Law:
     singularity: str = "the law met a singularity"
     compiled: bool = True
     compared_by_default: bool = False
-    _pointer: list = field(default_factory=list, repr=False, compare=False)
+    _pointer: dict = field(default_factory=dict, repr=False, compare=False)
 
-    def function_pointer(self):
+    def function_pointer(self, math: str = "libm"):
         """The law as a C callback of :data:`SPEED_LOOP_SIGNATURE`, for the kernel.
 
         The kernel receives it as a first-class function argument, whose numba type depends
         on the signature only, so the kernel's own disk cache serves every law. A compiled law
-        is compiled as a ``cfunc`` (cached on disk); a plain-Python law is reached through a
-        ``ctypes`` callback (:func:`python_law_pointer`): it runs everywhere, slower (docs/performance.md).
+        is compiled as a ``cfunc`` (cached on disk); under ``math = "fast"``
+        (``simulation.math``) it is the law's :func:`~nftsm.kernel.mathmode.fast_twin`, compiled
+        once per process. A plain-Python law is reached through a ``ctypes`` callback
+        (:func:`python_law_pointer`), the same in both modes: it runs everywhere, slower (docs/performance.md).
         """
-        if not self._pointer:
-            if self.compiled:
+        if math not in self._pointer:
+            if self.compiled and math == "fast":
+                self._pointer[math] = cfunc(SPEED_LOOP_SIGNATURE, error_model="numpy")(self.kernel_function(math).py_func)
+            elif self.compiled:
                 python_function = getattr(self.speed_loop, "py_func", self.speed_loop)
                 try:
                     pointer = cfunc(SPEED_LOOP_SIGNATURE, cache=True, error_model="numpy")(python_function)
                 except RuntimeError:  # no file to cache beside (a law typed into a REPL or a notebook)
                     pointer = cfunc(SPEED_LOOP_SIGNATURE, error_model="numpy")(python_function)
-                self._pointer.append(pointer)
+                self._pointer[math] = pointer
             else:
-                self._pointer.append(python_law_pointer(self.speed_loop))
-        return self._pointer[0]
+                self._pointer[math] = python_law_pointer(self.speed_loop)
+        return self._pointer[math]
+
+    def kernel_function(self, math: str = "libm"):
+        """The compiled speed-loop function the kernel runs under ``simulation.math = math``:
+        ``speed_loop`` itself, or its :func:`~nftsm.kernel.mathmode.fast_twin` under ``"fast"``."""
+        if math == "fast":
+            from nftsm.kernel.mathmode import fast_twin
+
+            return fast_twin(self.speed_loop)
+        return self.speed_loop
 
     def singularity_message(self, settings: BaseModel) -> str:
         """What the law's nonzero event means, with its settings filled in (``"<name> singularity: ..."``)."""

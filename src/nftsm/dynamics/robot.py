@@ -17,15 +17,22 @@ from __future__ import annotations
 
 import math
 
+from nftsm.kernel.fastmath import positive_modulo
 from nftsm.kernel.jit import compiled
 
 
 @compiled
 def wrap_angle(angle: float) -> float:
-    """Wrap an angle (rad) to ``[-pi, pi)``; an angle already there is returned unchanged."""
+    """Wrap an angle (rad) to ``[-pi, pi)``; an angle already there is returned unchanged.
+
+    Out of range it is ``(angle + pi) % (2 pi) - pi`` with Python's ``%``, bit for bit, for
+    ``|angle| < 2**51`` rad, and NaN beyond (:func:`positive_modulo`), computed without ``fmod``:
+    in a lockstep lane loop both branches run for every lane, and ``fmod`` would be a scalar
+    call per lane.
+    """
     if -math.pi <= angle < math.pi:
         return angle
-    return (angle + math.pi) % (2.0 * math.pi) - math.pi
+    return positive_modulo(angle + math.pi, 2.0 * math.pi) - math.pi
 
 
 @compiled
@@ -92,8 +99,18 @@ def pose_error_rate(
         \dot x_e = y_e\omega - v + v_r\cos\theta_e,\quad
         \dot y_e = -x_e\omega + v_r\sin\theta_e,\quad
         \dot\theta_e = \omega_r - \omega
+
+    This is :func:`pose_error_rate_with_trig` of ``cos theta_e, sin theta_e``.
     """
-    return y_e * w - v + v_r * math.cos(theta_e), -x_e * w + v_r * math.sin(theta_e), w_r - w
+    return pose_error_rate_with_trig(x_e, y_e, math.cos(theta_e), math.sin(theta_e), v, w, v_r, w_r)
+
+
+@compiled
+def pose_error_rate_with_trig(
+    x_e: float, y_e: float, cos_theta_e: float, sin_theta_e: float, v: float, w: float, v_r: float, w_r: float
+) -> tuple[float, float, float]:
+    """:func:`pose_error_rate`, eq (6), given the error heading's cosine and sine."""
+    return y_e * w - v + v_r * cos_theta_e, -x_e * w + v_r * sin_theta_e, w_r - w
 
 
 @compiled

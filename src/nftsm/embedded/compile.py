@@ -149,10 +149,9 @@ def _checked_step(scenario: Scenario, output: str, precision: str):
     if precision not in PRECISIONS:
         raise ScenarioError(f"export-controller: precision must be one of {', '.join(PRECISIONS)}; got {precision!r}")
     check_exportable(scenario)
-    law = scenario.controller.law.speed_loop
-    if precision == "single":
-        return single_precision(law), single_precision(controller_step)
-    return law, controller_step
+    if precision == "single":  # libm's float functions in both modes (nftsm.kernel.mathmode)
+        return single_precision(scenario.controller.law.speed_loop), single_precision(controller_step)
+    return scenario.controller.law.kernel_function(scenario.simulation.math), controller_step
 
 
 def in_process_controller(scenario: Scenario, output: str = "torque", precision: str = "double"):

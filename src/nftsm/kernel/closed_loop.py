@@ -13,7 +13,7 @@ import math
 import numpy as np
 
 from nftsm.control.baselines import disturbance_observer, disturbance_observer_rate
-from nftsm.control.kinematic import backstepping_velocity, backstepping_velocity_rate, kinematic_lyapunov
+from nftsm.control.kinematic import backstepping_velocity_rate_with_trig, backstepping_velocity_with_trig, kinematic_lyapunov
 from nftsm.control.rbf import rbf_activations, rbf_estimate_and_rate, rbf_output_and_rates
 from nftsm.dynamics.disturbances import disturbance_torque
 from nftsm.dynamics.references import SPLINE, reference_sample, spline_sample
@@ -22,7 +22,7 @@ from nftsm.dynamics.robot import (
     disturbance_acceleration_with_trig,
     full_model_acceleration_with_trig,
     kinematics_with_trig,
-    pose_error_rate,
+    pose_error_rate_with_trig,
     pose_error_with_trig,
     speed_acceleration,
     torque_for_acceleration,
@@ -199,26 +199,29 @@ def _saturate(value, limit):
 
 
 @compiled
-def speed_errors(x, y, theta, cos_theta, sin_theta, v, w, reference, k1, k2, k3, exact, ideal_velocity):
+def speed_errors(x, y, theta, cos_theta, sin_theta, v, w, reference, k1, k2, k3, exact, ideal_velocity, fast):
     """The kinematic loop at one instant: pose error (5), kinematic law (7), speed error (13) and
     the rate of ``V_c`` with eq (6).
 
     ``reference`` is :func:`reference_at` of the time; ``exact`` (1 or 0) keeps or drops the
     reference's own rates in ``V_c'`` (docs/paper-decisions.md#d6); under ``ideal_velocity``
-    the robot moves at the commanded speeds. Returns ``(x_e, y_e, theta_e, v_c, w_c, v, w, e1,
-    e2, v_c', w_c')``, ``v, w`` the speeds the loop runs on.
+    the robot moves at the commanded speeds; ``fast`` (``simulation.math = "fast"``) takes the
+    error heading's sine and cosine from :mod:`nftsm.kernel.fastmath`. Returns ``(x_e, y_e,
+    theta_e, v_c, w_c, v, w, e1, e2, v_c', w_c')``, ``v, w`` the speeds the loop runs on.
     """
     x_r, y_r, theta_r, v_r, w_r, v_r_rate, w_r_rate = reference
     x_e, y_e, theta_e = pose_error_with_trig(x, y, theta, cos_theta, sin_theta, x_r, y_r, theta_r)
-    v_c, w_c = backstepping_velocity(x_e, y_e, theta_e, v_r, w_r, k1, k2, k3)
+    sin_theta_e, cos_theta_e = mode_sincos(theta_e, fast)  # once, for eqs (6), (7) and the rate of (7)
+    v_c, w_c = backstepping_velocity_with_trig(x_e, y_e, cos_theta_e, sin_theta_e, v_r, w_r, k1, k2, k3)
     if ideal_velocity:
         v = v_c  # ideal velocity tracking: the robot moves at the commanded speeds
         w = w_c
     e1 = v - v_c
     e2 = w - w_c
-    x_e_rate, y_e_rate, theta_e_rate = pose_error_rate(x_e, y_e, theta_e, v, w, v_r, w_r)
-    v_c_rate, w_c_rate = backstepping_velocity_rate(
-        x_e, y_e, theta_e, x_e_rate, y_e_rate, theta_e_rate, v_r, exact * v_r_rate, exact * w_r_rate, k1, k2, k3
+    x_e_rate, y_e_rate, theta_e_rate = pose_error_rate_with_trig(x_e, y_e, cos_theta_e, sin_theta_e, v, w, v_r, w_r)
+    v_c_rate, w_c_rate = backstepping_velocity_rate_with_trig(
+        x_e, y_e, cos_theta_e, sin_theta_e, x_e_rate, y_e_rate, theta_e_rate, v_r, exact * v_r_rate, exact * w_r_rate,
+        k1, k2, k3,
     )
     return x_e, y_e, theta_e, v_c, w_c, v, w, e1, e2, v_c_rate, w_c_rate
 
@@ -284,7 +287,7 @@ def control_law_with_trig(law, t, reference, x, y, theta, cos_theta, sin_theta, 
     ideal_velocity = params[L.P_IDEAL_VELOCITY] != 0.0
     x_e, y_e, theta_e, v_c, w_c, v, w, e1, e2, v_c_rate, w_c_rate = speed_errors(
         x, y, theta, cos_theta, sin_theta, v, w, reference, params[L.P_K1], params[L.P_K2], params[L.P_K3],
-        params[L.P_VC_RATE_EXACT], ideal_velocity,
+        params[L.P_VC_RATE_EXACT], ideal_velocity, params[L.P_MATH] == L.MATH_FAST,
     )
 
     nodes = int(params[L.P_NODES])

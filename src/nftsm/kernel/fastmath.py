@@ -58,16 +58,21 @@ Algorithms and coefficients:
   (error < 2**-58); the quadrant ``k mod 4`` selects and negates, by its bits (a chain of
   ``quadrant == 1 / 2 / 3`` selects kept LLVM from vectorising the loop).
 
-No fused multiply-adds are assumed or allowed (numba compiles without ``fastmath``): results are
-the same on every x86-64 machine, vectorised or not.
+No fused multiply-adds are assumed or allowed (numba compiles without ``fastmath``), except the
+explicit, exactly rounded :func:`fused_multiply_add`: results are the same on every x86-64
+machine, vectorised or not.
 """
 
 from __future__ import annotations
 
+import math
+
+import numpy as np
+from llvmlite import ir
 from numba import njit, types
 from numba.extending import intrinsic
 
-__all__ = ["TRIG_MAX", "cos", "exp", "log", "log_dd", "sig_power", "sin", "sincos"]
+__all__ = ["TRIG_MAX", "cos", "exp", "fused_multiply_add", "log", "log_dd", "positive_modulo", "sig_power", "sin", "sincos"]
 
 
 @intrinsic
@@ -88,6 +93,54 @@ def i64_as_f64(typingctx, x):
         return builder.bitcast(args[0], context.get_value_type(types.float64))
 
     return types.float64(types.int64), codegen
+
+
+@intrinsic
+def fused_multiply_add(typingctx, a, b, c):
+    """``a * b + c`` rounded once (LLVM's ``llvm.fma``): IEEE's fused multiply-add, the same on
+    every machine (an instruction where the CPU has one, the C library's ``fma`` elsewhere), for
+    three floats of one type. Used where the exact product is the point
+    (:func:`nftsm.dynamics.robot.wrap_angle`), never as a contraction of ``a * b + c``."""
+    if not (isinstance(a, types.Float) and a == b == c):
+        return None
+
+    def codegen(context, builder, signature, args):
+        value_type = context.get_value_type(a)
+        function = builder.module.declare_intrinsic("llvm.fma", [value_type], ir.FunctionType(value_type, [value_type] * 3))
+        return builder.call(function, args)
+
+    return a(a, a, a), codegen
+
+
+@njit(error_model="numpy", cache=True)
+def positive_modulo(x, y):
+    """Python's ``x % y`` for ``y > 0``, bit for bit, for ``|x / y| < 2**49``, without ``fmod``.
+
+    ``fmod(x, y)`` is exactly ``x - n y`` with ``n = trunc(x / y)``; that difference is a float,
+    so one fused multiply-add gives it exactly once ``n`` is right, and the rounded quotient is
+    off by at most one, which the sign and size of the remainder show. Then Python's rule: a
+    nonzero remainder takes the sign of ``y`` (``+ y``), a zero one is ``+0.0``. NaN and
+    infinite ``x`` give NaN, and so does a larger ``|x / y|`` (where an ulp of ``x`` is a
+    sizeable part of ``y``), so that such an angle stops a run as non-finite.
+    """
+    n = np.trunc(x / y)
+    r = fused_multiply_add(-n, y, x)
+    if x >= 0.0:
+        if r < 0.0:
+            n -= 1.0
+        elif r >= y:
+            n += 1.0
+    else:
+        if r > 0.0:
+            n += 1.0
+        elif r <= -y:
+            n -= 1.0
+    r = fused_multiply_add(-n, y, x)
+    if r < 0.0:
+        r += y
+    elif r == 0.0:
+        r = 0.0 * y  # +0.0 (Python's copysign(0, y))
+    return r if abs(n) < 2.0 ** 49 else math.nan
 
 
 def _fast(function):

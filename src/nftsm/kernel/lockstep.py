@@ -33,6 +33,7 @@ asserted by the tests): under ``simulation.math = "fast"`` its body has no call 
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import hashlib
 import importlib.util
@@ -40,6 +41,7 @@ import inspect
 import os
 import re
 import sys
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -201,7 +203,7 @@ def _lane_body(shape: LaneShape, record: bool) -> str:
         "    sin_theta, cos_theta = mode_sincos(theta, FAST)",
         "    x_e, y_e, theta_e, v_c, w_c, v, w, e1, e2, v_c_rate, w_c_rate = speed_errors(",
         "        S[0, i], S[1, i], theta, cos_theta, sin_theta, S[3, i], S[4, i], reference,",
-        f"        PT[{L.P_K1}, i], PT[{L.P_K2}, i], PT[{L.P_K3}, i], PT[{L.P_VC_RATE_EXACT}, i], False)",
+        f"        PT[{L.P_K1}, i], PT[{L.P_K2}, i], PT[{L.P_K3}, i], PT[{L.P_VC_RATE_EXACT}, i], False, FAST)",
         "    delta_hat1 = 0.0",
         "    delta_hat2 = 0.0",
     ]
@@ -372,12 +374,15 @@ from nftsm.kernel import layout as L
 from nftsm.kernel.closed_loop import (commanded_torques, disturbance_at, reduced_plant_rate_with_trig, reference_at,
                                       speed_errors)
 from nftsm.kernel.lockstep import LANES, RECORD_ROWS, NoAliasCompiler, stack_vector, _combine, _disturbances, _stage, _stop
-from nftsm.kernel.mathmode import mode_sincos
+from nftsm.kernel.mathmode import inlined_twin, mode_sincos
 from nftsm.kernel.online_metrics import RUN_SLOTS, run_finish, run_start, run_update
 from nftsm.kernel.rk4 import STATUS_OK, STATUS_SINGULAR, state_status
 
-LAW = get_law({law!r}).speed_loop
 FAST = {fast!r}
+# the law as the kernel runs it in this maths mode, and the kinematic loop, inlined by numba:
+# LLVM's inliner leaves them as calls under fast maths, and a call keeps the loop scalar
+LAW = inlined_twin(get_law({law!r}).speed_loop, FAST)
+speed_errors = inlined_twin(speed_errors)
 KERNEL = {kernel!r}
 DISTURBED = {disturbed!r}
 LANE_OPTIONS = dict(cache=True, error_model="numpy", _nrt=False, pipeline_class=NoAliasCompiler)
@@ -482,13 +487,69 @@ def rk4_lockstep_metrics(shape: LaneShape, params, states0, n_steps, settings, m
 
     Same arguments and outputs (``law`` replaced by ``shape``), and the same results bit for bit.
     """
+    compiled_lane_loops(shape)
     lockstep_kernel(shape)(params, states0, n_steps, settings, metrics_out, statuses, final_steps, final_states)
 
 
+_F8 = types.Array(types.float64, 1, "C")
+_LANE_TYPES = (types.float64, types.UniTuple(types.float64, 7), _F8, _F8, _F8, _F8, _F8)
+
+
+def compiled_lane_loops(shape: LaneShape):
+    """The shape's ``(lanes, lanes_record)``, compiled (or loaded from the cache) for the kernel's
+    argument types under :func:`compiling`, before the rest of the kernel compiles at LLVM's
+    own width (so the width applies to the lane loops alone)."""
+    lanes, lanes_record = lane_loops(shape)
+    if not lanes.signatures or not lanes_record.signatures:
+        with compiling(shape):
+            lanes.compile(_LANE_TYPES)
+            lanes_record.compile((*_LANE_TYPES, _F8))
+    return lanes, lanes_record
+
+
+@contextlib.contextmanager
+def lane_vector_width(fast: bool):
+    """Under fast maths, vectorise at the CPU's full width while the block compiles: 8 doubles on AVX-512.
+
+    LLVM's cost model picks 4 lanes on AVX-512 machines; under ``simulation.math = "fast"`` 8
+    ran the paper's lane loop 10-20 % faster, bit for bit the same; under libm, whose calls stay
+    scalar, 8 was slower (docs/performance.md). LLVM takes the width as a process-wide
+    option (``-force-vector-width``), so it is set for this block only and reset after; a
+    function another thread compiles meanwhile gets the same width, which changes its speed,
+    not its results (no reassociation without fast-math flags).
+    """
+    import llvmlite.binding as llvm
+
+    width = 8 if fast and "avx512f" in {name for name, on in llvm.get_host_cpu_features().items() if on} else 0
+    if not width:
+        yield
+        return
+    llvm.set_option("", f"-force-vector-width={width}")
+    try:
+        yield
+    finally:
+        llvm.set_option("", "-force-vector-width=0")
+
+
+@contextlib.contextmanager
+def compiling(shape: LaneShape):
+    """The block compiles a shape's kernel: at :func:`lane_vector_width`, and without numba's
+    ``NumbaIRAssumptionWarning``, which its SSA check raises while inlining fastmath's branches
+    into the :func:`~nftsm.kernel.mathmode.inlined_twin` of ``speed_errors`` (a pedantic check:
+    the kernel's results are tested bit for bit against the one-by-one kernel's)."""
+    from numba.core.errors import NumbaIRAssumptionWarning
+
+    with warnings.catch_warnings(), lane_vector_width(shape.fast):
+        warnings.simplefilter("ignore", NumbaIRAssumptionWarning)
+        yield
+
+
 def lane_loop_ir(shape: LaneShape) -> str:
-    """The optimised LLVM IR of the shape's ``lanes`` loop (compiled for the kernel's argument types)."""
+    """The optimised LLVM IR of the shape's ``lanes`` loop, compiled for the kernel's argument types
+    as the kernel compiles it (the tests assert from it that the loop is vectorised)."""
     lanes, _ = lane_loops(shape)
-    if not lanes.signatures:
-        f8 = types.Array(types.float64, 1, "C")
-        lanes.compile((types.float64, types.UniTuple(types.float64, 7), f8, f8, f8, f8, f8))
-    return lanes.inspect_llvm(lanes.signatures[0])
+    # a copy compiled here (a function loaded from numba's cache keeps no IR), as the kernel's is
+    copy = njit(error_model="numpy", _nrt=False, pipeline_class=NoAliasCompiler)(lanes.py_func)
+    with compiling(shape):
+        copy.compile(_LANE_TYPES)
+    return copy.inspect_llvm(copy.signatures[0])

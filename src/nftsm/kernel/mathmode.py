@@ -9,13 +9,20 @@ use the C library's float32 functions, because :mod:`nftsm.kernel.fastmath` is w
 float64 (its constants, bit patterns and double-double steps).
 
 From Python (not compiled) both run the same selection on Python floats.
+
+A speed-loop law has no flag (its signature is the registry's contract), so under ``"fast"``
+the kernel runs its :func:`fast_twin`: the law's own source compiled again with
+:func:`nftsm.dynamics.powers.sig_power` bound to :func:`nftsm.kernel.fastmath.sig_power`,
+which a lockstep lane loop vectorises (the C library's ``pow`` stays a scalar call per lane).
 """
 
 from __future__ import annotations
 
 import math
+import types as pytypes
 
-from numba import types
+from numba import njit, types
+from numba.core.registry import CPUDispatcher
 from numba.extending import overload
 
 from nftsm.kernel import fastmath
@@ -55,3 +62,44 @@ def _mode_sincos(x, fast):
         return math.sin(x), math.cos(x)
 
     return implementation
+
+
+_TWINS: dict = {}
+
+
+def inlined_twin(dispatcher: CPUDispatcher, fast: bool = False) -> CPUDispatcher:
+    """``dispatcher``'s function compiled again, inlined by numba into its callers, with every
+    compiled function it calls by a global name (at any depth) replaced by its own twin; under
+    ``fast``, :func:`nftsm.dynamics.powers.sig_power` is replaced by
+    :func:`nftsm.kernel.fastmath.sig_power` (within 1.5 ulp, no call).
+
+    The same Python source, so no equation is written twice, and the same arithmetic in the
+    same order, so a twin computes what the original computes (bit for bit when ``fast`` is
+    False). Inlined because a call that LLVM's inliner leaves in a lockstep lane loop keeps it
+    from vectorising (:mod:`nftsm.kernel.lockstep`). Memoised (one twin per function and mode
+    per process); not cached on disk (its globals differ from the original's, which numba's
+    cache would not tell apart).
+    """
+    from nftsm.dynamics.powers import sig_power
+
+    function = dispatcher.py_func
+    key = (function, fast)
+    if key in _TWINS:
+        return _TWINS[key]
+    namespace = dict(function.__globals__)
+    copy = pytypes.FunctionType(function.__code__, namespace, function.__name__, function.__defaults__, function.__closure__)
+    options = {key: value for key, value in dispatcher.targetoptions.items() if key not in ("cache", "nopython", "inline")}
+    twin = njit(inline="always", **options)(copy)
+    _TWINS[key] = twin
+    for name in function.__code__.co_names:
+        value = namespace.get(name)
+        if fast and value is sig_power:
+            namespace[name] = fastmath.sig_power
+        elif isinstance(value, CPUDispatcher) and value is not dispatcher:
+            namespace[name] = inlined_twin(value, fast)
+    return twin
+
+
+def fast_twin(dispatcher: CPUDispatcher) -> CPUDispatcher:
+    """The :func:`inlined_twin` of ``dispatcher`` under ``simulation.math = "fast"``."""
+    return inlined_twin(dispatcher, fast=True)

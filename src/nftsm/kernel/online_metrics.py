@@ -34,6 +34,7 @@ from __future__ import annotations
 import math
 
 from nftsm.kernel import layout as L
+from nftsm.kernel.fastmath import positive_modulo
 from nftsm.kernel.jit import compiled
 
 POSE_ERRORS = ("x_e", "y_e", "theta_e")
@@ -198,7 +199,7 @@ def variation_start(acc, base, stride):
 def variation_update(acc, base, t, value):
     """On a grid sample (0, stride, 2 stride, ... counted from the block's first sample), add ``|value - previous|``."""
     samples = acc[base + V_SAMPLES]
-    if samples % acc[base + V_STRIDE] == 0.0:
+    if positive_modulo(samples, acc[base + V_STRIDE]) == 0.0:  # Python's %, without a call to fmod
         if acc[base + V_POINTS] == 0.0:
             acc[base + V_FIRST_T] = t
         else:

@@ -478,9 +478,10 @@ class SimulationSettings(_Settings):
     state_bound: float = Field(1e6, description="A state component beyond this magnitude stops the run as diverged.")
     math: Literal["libm", "fast"] = Field(
         "libm",
-        description="Hot transcendentals: 'libm': the C library's; 'fast': the RBF's exponentials (one vectorised loop over"
-        " the nodes) and the heading's sine and cosine from nftsm.kernel.fastmath, each within 1 ulp, so a run differs"
-        " from 'libm' by rounding (docs/performance.md, 'Fewer transcendentals per step').",
+        description="Hot transcendentals: 'libm': the C library's; 'fast': the RBF's exponentials, the heading's and the"
+        " error heading's sine and cosine, and the law's fractional powers from nftsm.kernel.fastmath, each within 1.5 ulp,"
+        " so a run differs from 'libm' by rounding. 'fast' is the quicker mode for batches run in lockstep (its loop has no"
+        " call to vectorise around), 'libm' for one run at a time (docs/performance.md, 'Batches in lockstep').",
     )
 
     @field_validator("duration", "dt", "sample_time", "rtol", "atol", "state_bound")

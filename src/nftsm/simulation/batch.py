@@ -55,9 +55,9 @@ def check_metrics_memory(scenario: Scenario) -> int:
 
 
 def _batch_key(scenario: Scenario, params: np.ndarray):
-    """Scenarios with the same key run in one compiled call: same law, array shapes and steps."""
+    """Scenarios with the same key run in one compiled call: same law and maths mode, array shapes and steps."""
     law = scenario.controller.law
-    return (law.name, params.size, L.state_length(L.PLANT_CODES[scenario.robot.plant], scenario.estimator.nodes, len(law.state_names)),
+    return ((law.name, scenario.simulation.math), params.size, L.state_length(L.PLANT_CODES[scenario.robot.plant], scenario.estimator.nodes, len(law.state_names)),
             scenario.simulation.n_steps, scenario.estimator.nodes)
 
 
@@ -143,7 +143,7 @@ def _chunk_inputs(chunk, p_len: int, n_len: int):
     for row, (_, _, scenario, lowered) in enumerate(chunk):
         params[row] = lowered
         states0[row] = initial_state(scenario, params[row])
-    return params, states0, chunk[0][2].controller.law.function_pointer()  # one law per batch key
+    return params, states0, chunk[0][2].controller.law.function_pointer(chunk[0][2].simulation.math)  # one law and maths mode per batch key
 
 
 def _divergence(status: int, step: int, state: np.ndarray, scenario: Scenario) -> SimulationDiverged:

@@ -125,7 +125,7 @@ class Controller:
         self.output = output
         self.sample_time = scenario.simulation.sample_time
         self._output = OUTPUT_CODES[output]
-        self._law = scenario.controller.law.function_pointer()  # kept alive: the kernel calls it by address
+        self._law = scenario.controller.law.function_pointer(scenario.simulation.math)  # kept alive: the kernel calls it by address
         self._law_address = self._law.address
         self._params = build_parameters(scenario)
         self._dim = L.plant_dim(int(self._params[L.P_PLANT_KIND]))
@@ -277,7 +277,7 @@ class Plant:
             )
         self.scenario = scenario
         self.dt = scenario.simulation.dt
-        self._law = scenario.controller.law.function_pointer()  # kept alive: the kernel calls it by address
+        self._law = scenario.controller.law.function_pointer(scenario.simulation.math)  # kept alive: the kernel calls it by address
         self._law_address = self._law.address
         self._params = build_parameters(scenario)
         self.dim = L.plant_dim(int(self._params[L.P_PLANT_KIND]))

@@ -70,7 +70,7 @@ def closed_loop_system(scenario: Scenario | str):
     params = build_parameters(scenario)
     x0 = initial_state(scenario, params)
     signals = np.zeros(L.SIGNAL_BUFFER)
-    law = scenario.controller.law.function_pointer()
+    law = scenario.controller.law.function_pointer(scenario.simulation.math)
 
     def update(t, x, u, _params):
         return continuous_rate(law.address, t, np.ascontiguousarray(x, dtype=float), params, signals)

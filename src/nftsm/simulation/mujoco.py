@@ -667,7 +667,7 @@ def simulate_mujoco(scenario, overrides=None, **options):
     robot = _Robot(mujoco, model, data, geometry.R, geometry.r)
 
     params = build_parameters(scenario)
-    law = scenario.controller.law.function_pointer()
+    law = scenario.controller.law.function_pointer(scenario.simulation.math)
     state0 = initial_state(scenario, params)
     dim = L.plant_dim(int(params[L.P_PLANT_KIND]))
     x0, y0, theta0, v0, w0 = measure(state0, params)

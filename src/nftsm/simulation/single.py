@@ -97,7 +97,7 @@ def simulate(scenario: Scenario | str, overrides: dict | list[str] | None = None
     weight_trace = np.empty((n_steps + 1, 2 * nodes))
     started = time.perf_counter()
     if sim.method == "rk4":
-        status, step, state = rk4_trajectory(scenario.controller.law.function_pointer(), params, state0, n_steps, trace, weight_trace)
+        status, step, state = rk4_trajectory(scenario.controller.law.function_pointer(scenario.simulation.math), params, state0, n_steps, trace, weight_trace)
         raise_for_status(status, step * sim.dt, state, scenario)
     else:
         _solve_ivp(scenario, params, state0, trace, weight_trace)
@@ -114,7 +114,7 @@ def _solve_ivp(scenario, params, state0, trace, weight_trace):
     bound = sim.state_bound
 
     signals = np.zeros(L.SIGNAL_BUFFER)
-    law = scenario.controller.law.function_pointer()
+    law = scenario.controller.law.function_pointer(scenario.simulation.math)
 
     def rate(t, y):
         value = continuous_rate(law.address, t, y, params, signals)
@@ -266,7 +266,7 @@ def simulate_to_folder(scenario: Scenario | str, out, overwrite: bool = False, o
     state = initial_state(scenario, params)
     nodes = scenario.estimator.nodes
     n_steps = sim.n_steps
-    law = scenario.controller.law.function_pointer()
+    law = scenario.controller.law.function_pointer(scenario.simulation.math)
     work = span_work(params, state)
     held = np.zeros(2)
     trace = np.empty((chunk, L.N_SIGNALS))

@@ -85,7 +85,7 @@ def prepared_run(name: str = "paper-sine", overrides: dict | None = None) -> Pre
     scenario = load_scenario(name, overrides or {})
     params = build_parameters(scenario)
     n_steps = scenario.simulation.n_steps
-    return PreparedRun(scenario, scenario.controller.law.function_pointer(), params, initial_state(scenario, params), n_steps,
+    return PreparedRun(scenario, scenario.controller.law.function_pointer(scenario.simulation.math), params, initial_state(scenario, params), n_steps,
                        np.empty((n_steps + 1, L.N_SIGNALS)), np.empty((n_steps + 1, 2 * scenario.estimator.nodes)))
 
 
@@ -163,7 +163,7 @@ def batch_throughput(sizes=(1, 100, 1000, 10000), duration: float = 1.0) -> dict
     base = load_scenario("paper-sine", {"simulation.duration": duration, "disturbance.kind": "paper"})
     n_steps = base.simulation.n_steps
     nodes = base.estimator.nodes
-    law = base.controller.law.function_pointer()
+    law = base.controller.law.function_pointer(base.simulation.math)
     threads = numba.get_num_threads()
     simulate_batch([base])  # compile or load the cache
     kernel = {}
@@ -232,13 +232,12 @@ def metrics_kernels(sizes=(1000,), duration: float = 1.0) -> dict:
             dt = base.simulation.dt
             settings = np.tile(run_settings(dt, 0.0, n_steps * dt, 1e-2, 1e-3, 1e-3, n_steps + 1), (n, 1))
 
-            def outputs():
-                return (np.empty((n, RUN_METRICS)), np.zeros(n, dtype=np.int64), np.zeros(n, dtype=np.int64),
-                        np.empty_like(states0))
-
-            one_by_one = functools.partial(rk4_robots_metrics, law.function_pointer(), params, states0, n_steps, settings, *outputs())
+            outputs = [(np.empty((n, RUN_METRICS)), np.zeros(n, dtype=np.int64), np.zeros(n, dtype=np.int64),
+                        np.empty_like(states0)) for _ in range(2)]
+            one_by_one = functools.partial(rk4_robots_metrics, law.function_pointer(math_mode), params, states0, n_steps, settings,
+                                           *outputs[0])
             lockstep = functools.partial(rk4_lockstep_metrics, lane_shape(params[0], law), params, states0, n_steps, settings,
-                                         *outputs())
+                                         *outputs[1])
             one_by_one()  # compile or load the caches
             lockstep()
             rates = [n * n_steps / best_time(run, 3) / threads for run in (one_by_one, lockstep)]

@@ -1,0 +1,79 @@
+"""Lockstep against one-by-one: the same robots through both metrics kernels, checked bit for bit.
+
+Run: ``python bench/bench_lockstep.py [ROBOTS] [SECONDS] [KEY=VALUE ...]`` (default 256 robots of
+2 s; ``KEY=VALUE`` overrides every scenario, e.g. ``simulation.math=fast`` or
+``controller.kind=super_twisting``).
+
+The robots are paper-sine under the paper's disturbance with ``paper-monte-carlo``'s kind of
+spread (mass and inertia mismatch, initial pose error; seeded). Both kernels get the same
+prepared arrays: :func:`nftsm.kernel.rk4.rk4_robots_metrics` (each robot's whole run in one
+``prange`` iteration) and :func:`nftsm.kernel.lockstep.rk4_lockstep_metrics` (chunks of
+``LANES`` robots in lockstep). It prints whether their metrics, statuses, last steps and last
+states are identical, the best of 3 wall times with robot-steps per second on all numba
+threads, and the vector types and called functions in the optimised IR of the lane loop.
+"""
+
+from __future__ import annotations
+
+import re
+import sys
+import time
+
+import numpy as np
+
+from nftsm import load_scenario
+from nftsm.kernel import layout as L
+from nftsm.kernel.lockstep import lane_loop_ir, lane_shape, rk4_lockstep_metrics
+from nftsm.kernel.online_metrics import RUN_METRICS
+from nftsm.kernel.rk4 import rk4_robots_metrics
+from nftsm.metrics import run_settings
+from nftsm.simulation import batch
+from nftsm.studies.bench import best_time, machine
+
+
+def robots(count: int, seconds: float, overrides: dict) -> list:
+    rng = np.random.default_rng(1)
+    return [load_scenario("paper-sine", {
+        "simulation.duration": seconds, "disturbance.kind": "paper", "mismatch.m": float(rng.uniform(0.8, 1.2)),
+        "mismatch.I": float(rng.uniform(0.8, 1.2)),
+        "initial_error.pose": [float(v) for v in rng.normal([0.1, -0.2, -0.1], 0.1)], **overrides,
+    }) for _ in range(count)]
+
+
+def main(argv: list[str]) -> None:
+    count = int(argv[0]) if argv else 256
+    seconds = float(argv[1]) if len(argv) > 1 else 2.0
+    overrides = dict(item.split("=", 1) for item in argv[2:])
+    scenarios = robots(count, seconds, overrides)
+    (key, members), = list(batch._compiled_groups(scenarios, lambda index, scenario: None))
+    _, p_len, n_len, n_steps, _ = key
+    params, states0, pointer = batch._chunk_inputs(members, p_len, n_len)
+    law = scenarios[0].controller.law
+    shape = lane_shape(params[0], law)
+    settings = np.array([run_settings(p[L.P_DT], 0.0, n_steps * p[L.P_DT], 1e-2, 1e-3, 1e-3, n_steps + 1)
+                         for p in params]).reshape(count, 4)
+
+    def outputs():
+        return (np.empty((count, RUN_METRICS)), np.zeros(count, np.int64), np.zeros(count, np.int64),
+                np.empty((count, n_len)))
+
+    one_by_one, lockstep = outputs(), outputs()
+    for name, run, out in (("one by one", lambda o: rk4_robots_metrics(pointer, params, states0, n_steps, settings, *o), one_by_one),
+                           ("lockstep", lambda o: rk4_lockstep_metrics(shape, params, states0, n_steps, settings, *o), lockstep)):
+        started = time.perf_counter()
+        run(out)
+        print(f"{name}: first call (compile or cache load, and a run) {time.perf_counter() - started:.2f} s")
+    for name, a, b in zip(("metrics", "statuses", "last steps", "last states"), one_by_one, lockstep):
+        print(f"{name}: {'identical' if np.array_equal(a, b, equal_nan=True) else 'DIFFERENT'}")
+    for name, run in (("one by one", lambda: rk4_robots_metrics(pointer, params, states0, n_steps, settings, *outputs())),
+                      ("lockstep", lambda: rk4_lockstep_metrics(shape, params, states0, n_steps, settings, *outputs()))):
+        elapsed = best_time(run, 3)
+        print(f"{name}: {elapsed:.3f} s, {count * n_steps / elapsed / 1e6:.2f} M robot-steps/s")
+    ir = lane_loop_ir(shape)
+    called = sorted(set(re.findall(r"call [^@]*@(llvm\.[\w.]+)", ir)))
+    print(f"lane loop: {sorted(set(re.findall(r'<[0-9]+ x double>', ir)))}, intrinsics called: {called}")
+    print(f"shape: {shape}; machine: {machine()}")
+
+
+if __name__ == "__main__":
+    main(sys.argv[1:])
