@@ -2,6 +2,7 @@
 
 import math
 import re
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -167,3 +168,17 @@ def test_the_sweep_commands_default_chunk_is_the_sweeps_default():
 
     assert DEFAULT_CHUNK_SIZE % LANES == 0
     assert f"default: {DEFAULT_CHUNK_SIZE};" in CliRunner().invoke(main, ["sweep", "--help"]).output
+
+
+def test_a_cache_folder_that_cannot_be_written_falls_back_to_the_temporary_directory(tmp_path):
+    import os
+    import tempfile
+
+    from nftsm.kernel.lockstep import _written
+
+    blocked = tmp_path / "file-not-folder"
+    blocked.write_text("")  # a file where the folder would be: mkdir fails whatever the user
+    path = _written(blocked / "lockstep", "lanes_test.py", "x = 1\n")
+    assert path.parent == Path(tempfile.gettempdir()) / f"nftsm-lockstep-{os.getuid()}"
+    assert path.read_text() == "x = 1\n"
+    assert _written(tmp_path / "ok", "lanes_test.py", "y = 2\n") == tmp_path / "ok" / "lanes_test.py"

@@ -41,6 +41,7 @@ import inspect
 import os
 import re
 import sys
+import tempfile
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
@@ -425,17 +426,29 @@ def kernel_module(shape: LaneShape):
         (source + source_digest(Path(__file__).resolve().parents[1])
          + repr(law_code.__code__.co_code if law_code else "")).encode()
     ).hexdigest()[:20]
-    directory = kernel_directory()
-    directory.mkdir(parents=True, exist_ok=True)
-    path = directory / f"lanes_{digest}.py"
-    if not path.exists():
-        write_atomic(path, source)
+    path = _written(kernel_directory(), f"lanes_{digest}.py", source)
     name = f"nftsm_lockstep_{digest}"
     spec = importlib.util.spec_from_file_location(name, path)
     module = importlib.util.module_from_spec(spec)
     sys.modules[name] = module  # numba's cached code finds its globals' module by name
     spec.loader.exec_module(module)
     return module
+
+
+def _written(directory: Path, file_name: str, source: str) -> Path:
+    """``directory / file_name`` holding ``source``; in a folder of the system's temporary
+    directory instead when ``directory`` cannot be written (a read-only home: the kernel then
+    compiles once per machine boot, not once per install)."""
+    for folder in (directory, Path(tempfile.gettempdir()) / f"nftsm-lockstep-{os.getuid()}"):
+        path = folder / file_name
+        try:
+            folder.mkdir(parents=True, exist_ok=True)
+            if not path.exists():
+                write_atomic(path, source)
+            return path
+        except OSError:
+            continue
+    raise OSError(f"nftsm.kernel.lockstep: cannot write the generated kernel to {directory} or the temporary directory")
 
 
 def lane_loops(shape: LaneShape):
