@@ -45,7 +45,8 @@ def assert_rows_identical(rows, expected):
     {"simulation.math": "fast"},
     {"controller.kind": "super_twisting"},  # a law with its own state
     {"controller.kind": "smc", "estimator.kind": "none"},
-], ids=["nftsm-libm", "nftsm-fast", "super_twisting", "smc-no-estimator"])
+    {"disturbance.kind": ["paper", "step"], "disturbance.step_value": [0.2, -0.1, 0.05], "disturbance.step_start": 0.2},
+], ids=["nftsm-libm", "nftsm-fast", "super_twisting", "smc-no-estimator", "two-disturbances"])
 def test_lockstep_rows_equal_the_one_by_one_rows_bit_for_bit(overrides):
     scenarios = monte_carlo(LANES + 9, **overrides)  # a full chunk and a padded one
     law = scenarios[0].controller.law
@@ -182,3 +183,29 @@ def test_a_cache_folder_that_cannot_be_written_falls_back_to_the_temporary_direc
     assert path.parent == Path(tempfile.gettempdir()) / f"nftsm-lockstep-{os.getuid()}"
     assert path.read_text() == "x = 1\n"
     assert _written(tmp_path / "ok", "lanes_test.py", "y = 2\n") == tmp_path / "ok" / "lanes_test.py"
+
+
+def test_a_spline_reference_is_shared_by_its_points_and_a_law_gain_does_not_split_a_chunk():
+    from nftsm.kernel.lowering import build_parameters
+
+    def key(points, alpha=1.0):
+        scenario = load_scenario("paper-sine", {"reference.kind": "waypoints", "reference.waypoints": points, "simulation.duration": 2.0,
+                                                "controller.nftsm.alpha": alpha})
+        return lockstep_key(build_parameters(scenario), scenario.controller.law)
+
+    square = [[0, 0], [1, 0], [1, 1], [0, 1]]
+    assert key(square) == key(square, alpha=2.0)  # the law's settings are per robot
+    assert key(square) != key([[0, 0], [1, 0], [1, 1.5], [0, 1]])  # another path is another reference
+
+
+def test_the_paper_disturbance_alone_gets_its_own_lane_loop():
+    from nftsm.kernel.lowering import build_parameters
+
+    law = load_scenario("paper-sine").controller.law
+    shapes = {kind: lane_shape(build_parameters(load_scenario("paper-sine", {"disturbance.kind": kind})), law)
+              for kind in ("paper", "step", "none")}
+    assert shapes["paper"].paper_disturbance and shapes["paper"].disturbed
+    assert not shapes["step"].paper_disturbance and shapes["step"].disturbed
+    assert not shapes["none"].paper_disturbance and not shapes["none"].disturbed
+    assert "paper_disturbance(" in module_source(shapes["paper"]).split("def disturbances")[1]
+    assert "_disturbances(t, rows, TD)" in module_source(shapes["step"]).split("def disturbances")[1]

@@ -31,6 +31,7 @@ import math
 
 import numpy as np
 
+from nftsm.kernel import fastmath
 from nftsm.kernel import layout as L
 from nftsm.kernel.jit import compiled
 
@@ -58,9 +59,11 @@ def disturbance_torque(params, t):
     if mask == 0:
         return d1, d2, d3
     if mask & L.DIST_PAPER:
-        d1 += params[L.P_DIST_A1] * math.sin(t + params[L.P_DIST_PHASE_1])
-        d2 += params[L.P_DIST_A2] * math.cos(t + params[L.P_DIST_PHASE_2])
-        d3 += params[L.P_DIST_A3] * math.sin(2.0 * t + params[L.P_DIST_PHASE_3])
+        x1, x2, x3 = paper_disturbance(t, params[L.P_DIST_A1], params[L.P_DIST_A2], params[L.P_DIST_A3], params[L.P_DIST_PHASE_1],
+                                       params[L.P_DIST_PHASE_2], params[L.P_DIST_PHASE_3], params[L.P_MATH] == L.MATH_FAST)
+        d1 += x1
+        d2 += x2
+        d3 += x3
     if mask & L.DIST_CONSTANT:
         d1 += params[L.P_CONST_1]
         d2 += params[L.P_CONST_2]
@@ -79,6 +82,19 @@ def disturbance_torque(params, t):
         d2 += _multisine(params, 1, t) * params[L.P_NOISE_AMP_2]
         d3 += _multisine(params, 2, t) * params[L.P_NOISE_AMP_3]
     return d1, d2, d3
+
+
+@compiled
+def paper_disturbance(t, a1, a2, a3, phase1, phase2, phase3, fast):
+    r"""The ``paper`` kind at ``t``: :math:`(a_1\sin(t+\phi_1),\ a_2\cos(t+\phi_2),\ a_3\sin(2t+\phi_3))`.
+
+    ``fast`` (``simulation.math = "fast"``) takes the sines and the cosine from
+    :mod:`nftsm.kernel.fastmath`, so that a lockstep lane loop over robots with their own
+    amplitudes and phases vectorises.
+    """
+    if fast:
+        return a1 * fastmath.sin(t + phase1), a2 * fastmath.cos(t + phase2), a3 * fastmath.sin(2.0 * t + phase3)
+    return a1 * math.sin(t + phase1), a2 * math.cos(t + phase2), a3 * math.sin(2.0 * t + phase3)
 
 
 @compiled

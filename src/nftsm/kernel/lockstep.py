@@ -27,8 +27,9 @@ The arithmetic of a lane is the arithmetic of a single run, in the same order, w
 fast-math flags, so each robot's states and metrics are **bit-identical** to
 :func:`nftsm.kernel.rk4.rk4_metrics` of the same scenario, whatever the chunk and its place
 (tested). Whether the loop vectorised is visible in the compiled IR (:func:`lane_loop_ir`,
-asserted by the tests): under ``simulation.math = "fast"`` its body has no call and runs on
-``<4 x double>``; under ``"libm"`` the C library's functions stay scalar calls.
+asserted by the tests): under ``simulation.math = "fast"`` its body calls nothing but LLVM's
+vector intrinsics and runs on ``<8 x double>`` on AVX-512 (:func:`lane_vector_width`); under
+``"libm"`` it runs on ``<4 x double>`` with the C library's functions as scalar calls per lane.
 """
 
 from __future__ import annotations
@@ -129,6 +130,10 @@ class LaneShape:
         ``simulation.math == "fast"``.
     disturbed : bool
         Whether a disturbance acts on the plant.
+    paper_disturbance : bool
+        Whether it is the ``paper`` kind alone, evaluated in a lane loop of its own
+        (:func:`~nftsm.dynamics.disturbances.paper_disturbance`); other kinds are evaluated robot
+        by robot (:func:`~nftsm.kernel.closed_loop.disturbance_at`).
     """
 
     law: str
@@ -141,6 +146,7 @@ class LaneShape:
     centres_offset: int
     fast: bool
     disturbed: bool
+    paper_disturbance: bool = False
 
     @property
     def state_length(self) -> int:
@@ -168,6 +174,7 @@ def lane_shape(params: np.ndarray, law) -> LaneShape | None:
         law_offset=int(params[L.P_LAW_OFFSET]), nodes=int(params[L.P_NODES]), rbf=estimator == L.EST_RBF,
         kernel=int(params[L.P_KERNEL]), centres_offset=int(params[L.P_CENTRES_OFFSET]),
         fast=bool(params[L.P_MATH] == L.MATH_FAST), disturbed=bool(params[L.P_DIST_MASK] != 0.0),
+        paper_disturbance=bool(params[L.P_DIST_MASK] == L.DIST_PAPER),
     )
 
 
@@ -181,15 +188,9 @@ def lockstep_key(params: np.ndarray, law) -> tuple | None:
     shape = lane_shape(params, law)
     if shape is None:
         return None
-    spline = slice(int(params[L.P_SPLINE_OFFSET]), None) if params[L.P_REF_KIND] == _spline_kind() else slice(0, 0)
+    spline = slice(int(params[L.P_SPLINE_OFFSET]), int(params[L.P_LAW_OFFSET]))  # empty unless the reference is a spline
     reference = params[_REFERENCE_FIELDS].tobytes() + params[spline].tobytes()
     return shape, params[L.P_DT], reference
-
-
-def _spline_kind() -> int:
-    from nftsm.dynamics.references import SPLINE
-
-    return SPLINE
 
 
 def _lane_body(shape: LaneShape, record: bool) -> str:
@@ -255,16 +256,35 @@ def _lane_body(shape: LaneShape, record: bool) -> str:
 
 
 def lane_source(shape: LaneShape) -> str:
-    """Source of the two lane loops of a shape: ``lanes`` (rates and events) and
-    ``lanes_record`` (also the record of :data:`RECORD_ROWS`)."""
+    """Source of the lane loops of a shape: ``lanes`` (rates and events), ``lanes_record`` (also
+    the record of :data:`RECORD_ROWS`) and ``disturbances`` (the disturbance at a time)."""
     return (f"def lanes(t, reference, S, PT, TD, RATE, EV):\n{_lane_body(shape, False)}\n\n\n"
-            f"def lanes_record(t, reference, S, PT, TD, RATE, EV, REC):\n{_lane_body(shape, True)}\n")
+            f"def lanes_record(t, reference, S, PT, TD, RATE, EV, REC):\n{_lane_body(shape, True)}\n\n\n"
+            f"def disturbances(t, rows, PT, TD):\n{_disturbance_body(shape)}\n")
+
+
+def _disturbance_body(shape: LaneShape) -> str:
+    """Source of ``disturbances``: the paper kind in a lane loop, any other robot by robot."""
+    if not shape.paper_disturbance:
+        return "    _disturbances(t, rows, TD)"
+    lines = [
+        f"for i in range({LANES}):",
+        "    x1, x2, x3 = paper_disturbance(",
+        f"        t, PT[{L.P_DIST_A1}, i], PT[{L.P_DIST_A2}, i], PT[{L.P_DIST_A3}, i], PT[{L.P_DIST_PHASE_1}, i],",
+        f"        PT[{L.P_DIST_PHASE_2}, i], PT[{L.P_DIST_PHASE_3}, i], FAST)",
+        # disturbance_torque sums the kinds from 0.0: so here (a -0.0 becomes +0.0 in both)
+        "    TD[0, i] = 0.0 + x1",
+        "    TD[1, i] = 0.0 + x2",
+        "    TD[2, i] = 0.0 + x3",
+    ]
+    body = "\n".join("    " + line for line in lines)
+    return re.sub(r"\b(PT|TD)\[(\d+), i\]", lambda m: f"{m[1]}[{int(m[2]) * LANES} + i]", body)
 
 
 # The lane loops of the module being generated. A generated module (:func:`kernel_module`) binds
 # them, then compiles its own copy of :func:`run_chunk` and :func:`run_lanes`, whose source is
 # taken from here; the two functions below are never compiled in this module.
-lanes = lanes_record = None
+lanes = lanes_record = disturbances = None
 
 
 def run_chunk(rows, states0, n_steps, settings, metrics_out, statuses, final_steps, final_states):
@@ -308,7 +328,7 @@ def run_chunk(rows, states0, n_steps, settings, metrics_out, statuses, final_ste
     sixth = dt / 6.0
     first = rows[0]
     reference = reference_at(0.0, first)
-    _disturbances(0.0, rows, tau_d)
+    disturbances(0.0, rows, PT, tau_d)
     for step in range(n_steps + 1):
         t = step * dt
         lanes_record(t, reference, S, PT, tau_d, k1, events, record)
@@ -322,10 +342,10 @@ def run_chunk(rows, states0, n_steps, settings, metrics_out, statuses, final_ste
         if step == n_steps or not alive.any():
             break
         reference_half = reference_at(t + half, first)
-        _disturbances(t + half, rows, tau_d_half)
+        disturbances(t + half, rows, PT, tau_d_half)
         t_next = (step + 1) * dt
         reference = reference_at(t_next, first)
-        _disturbances(t_next, rows, tau_d_next)
+        disturbances(t_next, rows, PT, tau_d_next)
         _stage(stage, S, half, k1)
         lanes(t + half, reference_half, stage, PT, tau_d_half, k2, events)
         event_sum[:] = events
@@ -371,6 +391,7 @@ from numba import njit, prange
 import numpy as np
 from nftsm.control.rbf import rbf_activation, rbf_node
 from nftsm.control.registry import get_law
+from nftsm.dynamics.disturbances import paper_disturbance
 from nftsm.kernel import layout as L
 from nftsm.kernel.closed_loop import (commanded_torques, disturbance_at, reduced_plant_rate_with_trig, reference_at,
                                       speed_errors)
@@ -387,6 +408,7 @@ speed_errors = inlined_twin(speed_errors)
 KERNEL = {kernel!r}
 DISTURBED = {disturbed!r}
 LANE_OPTIONS = dict(cache=True, error_model="numpy", _nrt=False, pipeline_class=NoAliasCompiler)
+paper_disturbance = inlined_twin(paper_disturbance)
 
 
 """
@@ -513,10 +535,12 @@ def compiled_lane_loops(shape: LaneShape):
     argument types under :func:`compiling`, before the rest of the kernel compiles at LLVM's
     own width (so the width applies to the lane loops alone)."""
     lanes, lanes_record = lane_loops(shape)
-    if not lanes.signatures or not lanes_record.signatures:
+    disturbances = kernel_module(shape).disturbances
+    if not lanes.signatures or not lanes_record.signatures or not disturbances.signatures:
         with compiling(shape):
             lanes.compile(_LANE_TYPES)
             lanes_record.compile((*_LANE_TYPES, _F8))
+            disturbances.compile((types.float64, types.Array(types.float64, 2, "C"), _F8, _F8))
     return lanes, lanes_record
 
 

@@ -479,7 +479,8 @@ class SimulationSettings(_Settings):
     math: Literal["libm", "fast"] = Field(
         "libm",
         description="Hot transcendentals: 'libm': the C library's; 'fast': the RBF's exponentials, the heading's and the"
-        " error heading's sine and cosine, and the law's fractional powers from nftsm.kernel.fastmath, each within 1.5 ulp,"
+        " error heading's sine and cosine, the paper disturbance's sines and the law's fractional powers from"
+        " nftsm.kernel.fastmath, each within 1.5 ulp,"
         " so a run differs from 'libm' by rounding. 'fast' is the quicker mode for batches run in lockstep (its loop has no"
         " call to vectorise around), 'libm' for one run at a time (docs/performance.md, 'Batches in lockstep').",
     )
