@@ -43,10 +43,11 @@ def assert_rows_identical(rows, expected):
 @pytest.mark.parametrize("overrides", [
     {},  # the paper's law and networks, libm
     {"simulation.math": "fast"},
-    {"controller.kind": "super_twisting"},  # a law with its own state
+    # a law with its own state, under two disturbance kinds (evaluated robot by robot)
+    {"controller.kind": "super_twisting", "disturbance.kind": ["paper", "step"],
+     "disturbance.step_value": [0.2, -0.1, 0.05], "disturbance.step_start": 0.2},
     {"controller.kind": "smc", "estimator.kind": "none"},
-    {"disturbance.kind": ["paper", "step"], "disturbance.step_value": [0.2, -0.1, 0.05], "disturbance.step_start": 0.2},
-], ids=["nftsm-libm", "nftsm-fast", "super_twisting", "smc-no-estimator", "two-disturbances"])
+], ids=["nftsm-libm", "nftsm-fast", "super_twisting-two-disturbances", "smc-no-estimator"])
 def test_lockstep_rows_equal_the_one_by_one_rows_bit_for_bit(overrides):
     scenarios = monte_carlo(LANES + 9, **overrides)  # a full chunk and a padded one
     law = scenarios[0].controller.law

@@ -1,7 +1,8 @@
 """Batches in lockstep: a chunk of robots advances together, one RK4 step at a time.
 
-The chunk's state is held in structure-of-arrays form, ``(n, lanes)``: row ``k`` is component
-``k`` of every robot. Each right-hand-side evaluation is one loop over the robots (the *lane
+The chunk's state, stage rates, parameters and disturbances are held in structure-of-arrays
+form, flat blocks of ``(rows, LANES)``: component ``k`` of robot ``i`` is at ``k * LANES + i``.
+Each right-hand-side evaluation is one loop over the robots (the *lane
 loop*) whose body is the closed loop of :func:`nftsm.kernel.closed_loop.control_law_with_trig`
 for one robot, made of the same scalar functions (:func:`~nftsm.kernel.closed_loop.speed_errors`,
 :func:`~nftsm.control.rbf.rbf_activation`, :func:`~nftsm.control.rbf.rbf_node`, the law's own
@@ -9,17 +10,18 @@ speed-loop function, :func:`~nftsm.kernel.closed_loop.commanded_torques`,
 :func:`~nftsm.kernel.closed_loop.reduced_plant_rate_with_trig`), which LLVM inlines. Nothing of
 the maths is written here.
 
-What makes LLVM vectorise that loop (measured in ``docs/performance.md``, "Lockstep lane loop"):
+What makes LLVM vectorise that loop (measured in ``docs/performance.md``, "Lockstep lane loop"
+and "Batches in lockstep"):
 
 - it is innermost: the RBF's nodes are unrolled and the law is called directly, both fixed by
   a kernel compiled per :class:`LaneShape` (the kind of law, the node count, the maths mode,
   ...), as kernel factories do;
-- its arrays carry LLVM's ``noalias`` (:class:`NoAliasCompiler`): without it LLVM gives up on
-  the run-time overlap checks of 20-odd streams;
+- its arrays carry LLVM's ``noalias`` (:class:`NoAliasCompiler`), and its row offsets are
+  constants: otherwise LLVM gives up on the run-time overlap checks of 20-odd streams;
 - the law's array arguments (its state, settings, rates and outputs) are small arrays on the
   stack (:func:`stack_vector`), which LLVM turns into registers once the law is inlined.
 
-Parameters stay per robot (rows of the transposed parameter block), so a chunk may mix
+Parameters stay per robot (rows of the parameter block), so a chunk may mix
 masses, gains, disturbances and initial states; what must be common to a chunk is its
 :class:`LaneShape`, its time step and its reference (:func:`lockstep_key`).
 
