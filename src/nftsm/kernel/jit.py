@@ -19,6 +19,8 @@ Importing this module makes the package's numba caches depend on all of its sour
 from __future__ import annotations
 
 import hashlib
+import types as pytypes
+from collections.abc import Callable
 from pathlib import Path
 
 from numba import njit
@@ -101,3 +103,28 @@ def compiled(function):
 def compiled_allocating(function):
     """Compile a function that allocates arrays (cached, numpy error model, with reference counting)."""
     return njit(**_OPTIONS)(function)
+
+
+def recompiled(dispatcher, memo: dict, key, rebind: Callable, **options):
+    """``dispatcher``'s Python function compiled again, from the same source, with its globals rebound.
+
+    A copy of the function gets its own copy of the globals; every name its code uses is
+    replaced by ``rebind(value)`` (e.g. a compiled callee by its own recompiled twin), and the
+    copy is compiled by ``njit`` with the dispatcher's options (not cached on disk: its globals
+    differ from the original's, which numba's cache would not tell apart) updated by
+    ``options``. Memoised in ``memo`` under ``key`` before the names are rebound, so recursive
+    and mutually recursive callees end. How the single-precision export and the fast-maths
+    twins are made, with no equation written twice.
+    """
+    if key in memo:
+        return memo[key]
+    function = dispatcher.py_func
+    namespace = dict(function.__globals__)
+    copy = pytypes.FunctionType(function.__code__, namespace, function.__name__, function.__defaults__, function.__closure__)
+    kept = {name: value for name, value in dispatcher.targetoptions.items() if name not in ("cache", "nopython", *options)}
+    twin = njit(**kept, **options)(copy)
+    memo[key] = twin
+    for name in function.__code__.co_names:
+        if name in namespace:
+            namespace[name] = rebind(namespace[name])
+    return twin

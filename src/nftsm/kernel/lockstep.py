@@ -251,9 +251,14 @@ def _lane_body(shape: LaneShape, record: bool) -> str:
         f"law_settings = stack_vector({shape.law_settings})",
         "out = stack_vector(4)",
     ]
-    body = "\n".join("    " + line for line in head + lines)
-    # row k of a chunk's flat array starts at k * LANES: constant offsets, so LLVM needs no
-    # run-time overlap checks between the rows
+    return _flat_rows(head + lines)
+
+
+def _flat_rows(lines: list[str]) -> str:
+    """``lines`` as an indented function body, ``X[k, i]`` written as ``X[k * LANES + i]``: row k
+    of a chunk's flat block starts at ``k * LANES``, constant offsets, so LLVM needs no run-time
+    overlap checks between the rows."""
+    body = "\n".join("    " + line for line in lines)
     return re.sub(r"\b(S|PT|TD|RATE|REC)\[(\d+), i\]", lambda m: f"{m[1]}[{int(m[2]) * LANES} + i]", body)
 
 
@@ -279,8 +284,7 @@ def _disturbance_body(shape: LaneShape) -> str:
         "    TD[1, i] = 0.0 + x2",
         "    TD[2, i] = 0.0 + x3",
     ]
-    body = "\n".join("    " + line for line in lines)
-    return re.sub(r"\b(PT|TD)\[(\d+), i\]", lambda m: f"{m[1]}[{int(m[2]) * LANES} + i]", body)
+    return _flat_rows(lines)
 
 
 # The lane loops of the module being generated. A generated module (:func:`kernel_module`) binds

@@ -19,13 +19,13 @@ which a lockstep lane loop vectorises (the C library's ``pow`` stays a scalar ca
 from __future__ import annotations
 
 import math
-import types as pytypes
 
-from numba import njit, types
+from numba import types
 from numba.core.registry import CPUDispatcher
 from numba.extending import overload
 
 from nftsm.kernel import fastmath
+from nftsm.kernel.jit import recompiled
 
 
 def mode_exp(x, fast):
@@ -82,22 +82,14 @@ def inlined_twin(dispatcher: CPUDispatcher, fast: bool = False) -> CPUDispatcher
     """
     from nftsm.dynamics.powers import sig_power
 
-    function = dispatcher.py_func
-    key = (function, fast)
-    if key in _TWINS:
-        return _TWINS[key]
-    namespace = dict(function.__globals__)
-    copy = pytypes.FunctionType(function.__code__, namespace, function.__name__, function.__defaults__, function.__closure__)
-    options = {key: value for key, value in dispatcher.targetoptions.items() if key not in ("cache", "nopython", "inline")}
-    twin = njit(inline="always", **options)(copy)
-    _TWINS[key] = twin
-    for name in function.__code__.co_names:
-        value = namespace.get(name)
+    def rebind(value):
         if fast and value is sig_power:
-            namespace[name] = fastmath.sig_power
-        elif isinstance(value, CPUDispatcher) and value is not dispatcher:
-            namespace[name] = inlined_twin(value, fast)
-    return twin
+            return fastmath.sig_power
+        if isinstance(value, CPUDispatcher) and value is not dispatcher:
+            return inlined_twin(value, fast)
+        return value
+
+    return recompiled(dispatcher, _TWINS, (dispatcher.py_func, fast), rebind, inline="always")
 
 
 def fast_twin(dispatcher: CPUDispatcher) -> CPUDispatcher:

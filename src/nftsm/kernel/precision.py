@@ -22,7 +22,6 @@ from __future__ import annotations
 import types as pytypes
 
 import numpy as np
-from numba import njit
 from numba.core import ir, types
 from numba.core.compiler import CompilerBase, DefaultPassBuilder
 from numba.core.compiler_machinery import FunctionPass, register_pass
@@ -31,6 +30,7 @@ from numba.core.typed_passes import NopythonTypeInference
 from numba.extending import overload
 
 from nftsm.errors import NftsmError
+from nftsm.kernel.jit import recompiled
 
 
 class MixedPrecision(NftsmError, TypeError):
@@ -172,15 +172,4 @@ def single_precision(dispatcher: CPUDispatcher) -> CPUDispatcher:
     MixedPrecision
         At compile time, where a float64 value remains.
     """
-    function = dispatcher.py_func
-    if function in _SINGLE:
-        return _SINGLE[function]
-    namespace = dict(function.__globals__)
-    copy = pytypes.FunctionType(function.__code__, namespace, function.__name__, function.__defaults__, function.__closure__)
-    options = {key: value for key, value in dispatcher.targetoptions.items() if key not in ("cache", "nopython")}
-    single = njit(pipeline_class=SinglePrecisionCompiler, **options)(copy)
-    _SINGLE[function] = single
-    for name in function.__code__.co_names:
-        if name in namespace:
-            namespace[name] = _rebound(namespace[name])
-    return single
+    return recompiled(dispatcher, _SINGLE, dispatcher.py_func, _rebound, pipeline_class=SinglePrecisionCompiler)

@@ -155,7 +155,6 @@ def batch_throughput(sizes=(1, 100, 1000, 10000), duration: float = 1.0) -> dict
     """
     import numba
 
-    from nftsm.kernel.lowering import build_parameters, initial_state
     from nftsm.kernel.rk4 import rk4_robots
     from nftsm.scenario.schema import load_scenario
     from nftsm.simulation.batch import simulate_batch
@@ -169,11 +168,7 @@ def batch_throughput(sizes=(1, 100, 1000, 10000), duration: float = 1.0) -> dict
     kernel = {}
     end_to_end = {}
     for n in sizes:
-        scenarios = [base.with_overrides({"estimator.seed": i, "initial_error.speed": [0.1 + 1e-4 * (i % 100), 0.2],
-                                          "mismatch.m": 0.9 + 0.2 * (i % 7) / 6})
-                     for i in range(n)]
-        params = np.stack([build_parameters(s) for s in scenarios])
-        states0 = np.stack([initial_state(s, p) for s, p in zip(scenarios, params)])
+        scenarios, params, states0 = _batch_robots(base, n)
         traces = np.empty((n, n_steps + 1, L.N_SIGNALS))
         weights = np.empty((n, n_steps + 1, 2 * nodes))
         traces.fill(0.0)  # fault the pages in now, not in the timing
@@ -195,6 +190,17 @@ def batch_throughput(sizes=(1, 100, 1000, 10000), duration: float = 1.0) -> dict
             **metrics_kernels([n for n in sizes if n >= 1000], duration)}
 
 
+def _batch_robots(base, n: int):
+    """``n`` robots of ``base`` with their own RBF seed, initial speed error and mass mismatch:
+    their scenarios, stacked parameters and initial states."""
+    from nftsm.kernel.lowering import build_parameters, initial_state
+
+    scenarios = [base.with_overrides({"estimator.seed": i, "initial_error.speed": [0.1 + 1e-4 * (i % 100), 0.2],
+                                      "mismatch.m": 0.9 + 0.2 * (i % 7) / 6}) for i in range(n)]
+    params = np.stack([build_parameters(s) for s in scenarios])
+    return scenarios, params, np.stack([initial_state(s, p) for s, p in zip(scenarios, params)])
+
+
 def metrics_kernels(sizes=(1000,), duration: float = 1.0) -> dict:
     """Robot-steps per second per core of the metrics-only kernels, one by one and in lockstep.
 
@@ -208,7 +214,6 @@ def metrics_kernels(sizes=(1000,), duration: float = 1.0) -> dict:
     import numba
 
     from nftsm.kernel.lockstep import lane_shape, rk4_lockstep_metrics
-    from nftsm.kernel.lowering import build_parameters, initial_state
     from nftsm.kernel.online_metrics import RUN_METRICS
     from nftsm.kernel.rk4 import rk4_robots_metrics
     from nftsm.metrics import run_settings
@@ -225,10 +230,7 @@ def metrics_kernels(sizes=(1000,), duration: float = 1.0) -> dict:
         for kind in out:
             out[kind][math_mode] = {}
         for n in sizes:
-            scenarios = [base.with_overrides({"estimator.seed": i, "initial_error.speed": [0.1 + 1e-4 * (i % 100), 0.2],
-                                              "mismatch.m": 0.9 + 0.2 * (i % 7) / 6}) for i in range(n)]
-            params = np.stack([build_parameters(s) for s in scenarios])
-            states0 = np.stack([initial_state(s, p) for s, p in zip(scenarios, params)])
+            _, params, states0 = _batch_robots(base, n)
             dt = base.simulation.dt
             settings = np.tile(run_settings(dt, 0.0, n_steps * dt, 1e-2, 1e-3, 1e-3, n_steps + 1), (n, 1))
 
