@@ -10,7 +10,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from nftsm.kernel import layout as L
-from nftsm.kernel.lockstep import LANES, lane_loop_ir, lane_shape, lockstep_key, module_source, stack_vector
+from nftsm.kernel.lockstep import LANES, lane_column, lane_loop_ir, lane_shape, lockstep_key, module_source, stack_vector
 from nftsm.scenario.schema import load_scenario
 from nftsm.simulation.batch import _lockstep_groups, simulate_metrics
 
@@ -96,6 +96,17 @@ def test_the_fast_lane_loop_is_vectorised_and_calls_nothing_but_intrinsics():
     assert "exp" not in "".join(called)  # the RBF's exponentials are inline polynomials under fast
 
 
+@pytest.mark.parametrize("name", ["metrics_update", "state_check"])
+def test_the_metric_update_and_the_state_check_are_lane_loops_too(name):
+    params = __import__("nftsm.kernel.lowering", fromlist=["build_parameters"]).build_parameters(
+        load_scenario("paper-sine", {"simulation.math": "fast", "disturbance.kind": "paper"}))
+    ir = lane_loop_ir(lane_shape(params, load_scenario("paper-sine").controller.law), name)
+    body = ir[ir.index("define"):]
+    body = body[:body.index("\n}\n")]
+    assert re.search(r"<[48] x double>", body), f"{name} is no longer vectorised"
+    assert not re.search(r"call [^@]*@_ZN", body), "it calls a compiled function instead of inlining it"
+
+
 def test_the_generated_source_unrolls_the_nodes_and_names_only_package_functions():
     params = __import__("nftsm.kernel.lowering", fromlist=["build_parameters"]).build_parameters(load_scenario("paper-sine"))
     shape = lane_shape(params, load_scenario("paper-sine").controller.law)
@@ -129,6 +140,21 @@ def test_stack_vector_holds_what_is_written():
         return v[0] + v[1] + v[2], v.shape[0]
 
     assert roundtrip(2.0, 5.0) == (17.0, 3)
+
+
+def test_lane_column_views_one_lane_of_a_flat_block():
+    from numba import njit
+
+    @njit
+    def column_of(block, lane):
+        view = lane_column(block, lane, 3)
+        view[1] = -1.0  # writes through to the block
+        return view.copy(), view.shape[0]
+
+    block = np.arange(3.0 * LANES)
+    values, length = column_of(block, 5)
+    assert length == 3 and values.tolist() == [5.0, -1.0, 2.0 * LANES + 5]
+    assert block[LANES + 5] == -1.0 and np.count_nonzero(block == -1.0) == 1
 
 
 def test_layout_offsets_in_the_generated_source_match_the_layout():

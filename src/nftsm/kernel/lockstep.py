@@ -59,8 +59,8 @@ from numba.extending import intrinsic
 from nftsm.kernel import layout as L
 from nftsm.kernel.closed_loop import disturbance_at, reference_at
 from nftsm.kernel.jit import source_digest
-from nftsm.kernel.online_metrics import RUN_SLOTS, run_finish, run_start, run_update
-from nftsm.kernel.rk4 import STATUS_OK, STATUS_SINGULAR, state_status
+from nftsm.kernel.online_metrics import RUN_SLOTS, run_finish, run_start
+from nftsm.kernel.rk4 import STATUS_OK, STATUS_SINGULAR
 from nftsm.result import write_atomic
 
 LANES = 64
@@ -106,6 +106,34 @@ def stack_vector(typingctx, size):
         return array._getvalue()
 
     return array_type(size), codegen
+
+
+@intrinsic
+def lane_column(typingctx, block, lane, rows):
+    """Lane ``lane`` of the flat ``(rows, LANES)`` block ``block`` as a view of ``rows`` values:
+    element ``k`` is ``block[k * LANES + lane]``.
+
+    A numba slice ``block[lane::LANES]`` would take its stride from ``block``'s run-time
+    strides, which keeps a lane loop over it scalar; this view's stride is the constant
+    ``LANES`` values (``rows``, a literal int, is its length).
+    """
+    if not isinstance(rows, types.IntegerLiteral) or block != types.Array(types.float64, 1, "C"):
+        return None
+    count = rows.literal_value
+    view_type = types.Array(types.float64, 1, "A")
+
+    def codegen(context, builder, signature, args):
+        parent = context.make_array(signature.args[0])(context, builder, args[0])
+        data = builder.gep(parent.data, [args[1]])
+        view = context.make_array(view_type)(context, builder)
+        intp = context.get_value_type(types.intp)
+        context.populate_array(
+            view, data=data, shape=[ir.Constant(intp, count)], strides=[ir.Constant(intp, 8 * LANES)],
+            itemsize=ir.Constant(intp, 8), meminfo=None,
+        )
+        return view._getvalue()
+
+    return view_type(block, types.intp, rows), codegen
 
 
 @dataclass(frozen=True)
@@ -264,10 +292,32 @@ def _flat_rows(lines: list[str]) -> str:
 
 def lane_source(shape: LaneShape) -> str:
     """Source of the lane loops of a shape: ``lanes`` (rates and events), ``lanes_record`` (also
-    the record of :data:`RECORD_ROWS`) and ``disturbances`` (the disturbance at a time)."""
+    the record of :data:`RECORD_ROWS`), ``disturbances`` (the disturbance at a time),
+    ``metrics_update`` (each lane's accumulator by one record) and ``state_check`` (each lane's
+    state status)."""
     return (f"def lanes(t, reference, S, PT, TD, RATE, EV):\n{_lane_body(shape, False)}\n\n\n"
             f"def lanes_record(t, reference, S, PT, TD, RATE, EV, REC):\n{_lane_body(shape, True)}\n\n\n"
-            f"def disturbances(t, rows, PT, TD):\n{_disturbance_body(shape)}\n")
+            f"def disturbances(t, rows, PT, TD):\n{_disturbance_body(shape)}\n\n\n"
+            f"def metrics_update(t, REC, ACC):\n{_metrics_body()}\n\n\n"
+            f"def state_check(S, PT, STATUS):\n{_state_check_body(shape)}\n")
+
+
+def _metrics_body() -> str:
+    """Source of ``metrics_update``: :func:`~nftsm.kernel.online_metrics.run_update` of every lane
+    on its column of the flat accumulator block (slot ``k`` of lane ``i`` at ``k * LANES + i``),
+    from the lane's record. Every lane is updated; a robot's metrics are copied out when it stops."""
+    lines = [f"for i in range({LANES}):",
+             f"    run_update(lane_column(ACC, i, {RUN_SLOTS}), t, " + ", ".join(f"REC[{k}, i]" for k in range(RECORD_ROWS)) + ")"]
+    return _flat_rows(lines)
+
+
+def _state_check_body(shape: LaneShape) -> str:
+    """Source of ``state_check``: :func:`~nftsm.kernel.rk4.state_status` of every lane's state."""
+    n = shape.state_length
+    lines = [f"column = stack_vector({n})", f"for i in range({LANES}):"]
+    lines += [f"    column[{k}] = S[{k}, i]" for k in range(n)]
+    lines.append(f"    STATUS[i] = state_status(column, PT[{L.P_STATE_BOUND}, i])")
+    return _flat_rows(lines)
 
 
 def _disturbance_body(shape: LaneShape) -> str:
@@ -290,7 +340,7 @@ def _disturbance_body(shape: LaneShape) -> str:
 # The lane loops of the module being generated. A generated module (:func:`kernel_module`) binds
 # them, then compiles its own copy of :func:`run_chunk` and :func:`run_lanes`, whose source is
 # taken from here; the two functions below are never compiled in this module.
-lanes = lanes_record = disturbances = None
+lanes = lanes_record = disturbances = metrics_update = state_check = None
 
 
 def run_chunk(rows, states0, n_steps, settings, metrics_out, statuses, final_steps, final_states):
@@ -299,20 +349,22 @@ def run_chunk(rows, states0, n_steps, settings, metrics_out, statuses, final_ste
     The steps of :func:`nftsm.kernel.rk4._advance_span` under continuous control, for all lanes
     at once: the record at each grid time (the first stage), its metric update, the three other
     stages, the events and the RK4 update, then the state check. A robot that stops (an event,
-    a non-finite or out-of-bound state) keeps its status, step and state; its lane runs on and
-    is ignored. Arguments as :func:`nftsm.kernel.rk4.rk4_robots_metrics`, for the chunk's rows.
+    a non-finite or out-of-bound state) keeps its status, step, state and metrics; its lane runs
+    on and is ignored. Arguments as :func:`nftsm.kernel.rk4.rk4_robots_metrics`, for the chunk's rows.
     """
     count = rows.shape[0]
     n = states0.shape[1]
     # flat (rows, LANES) blocks; lanes past ``count`` repeat the last robot, and are dropped
     PT = np.empty(rows.shape[1] * LANES)
     S = np.empty(n * LANES)
+    ACC = np.empty(RUN_SLOTS * LANES)
     for i in range(LANES):
         robot = min(i, count - 1)
         for k in range(rows.shape[1]):
             PT[k * LANES + i] = rows[robot, k]
         for k in range(n):
             S[k * LANES + i] = states0[robot, k]
+        run_start(lane_column(ACC, i, RUN_SLOTS), settings[robot, 0], settings[robot, 1], settings[robot, 2], settings[robot, 3])
     stage = np.empty(n * LANES)
     k1 = np.empty(n * LANES)
     k2 = np.empty(n * LANES)
@@ -324,11 +376,9 @@ def run_chunk(rows, states0, n_steps, settings, metrics_out, statuses, final_ste
     record = np.empty(RECORD_ROWS * LANES)
     events = np.empty(LANES)
     event_sum = np.empty(LANES)
-    column = np.empty(n)
+    status = np.empty(LANES)
     alive = np.ones(count, dtype=np.bool_)
     metrics = np.empty((count, RUN_SLOTS))
-    for i in range(count):
-        run_start(metrics[i], settings[i, 0], settings[i, 1], settings[i, 2], settings[i, 3])
     dt = rows[0, L.P_DT]
     half = 0.5 * dt
     sixth = dt / 6.0
@@ -339,12 +389,9 @@ def run_chunk(rows, states0, n_steps, settings, metrics_out, statuses, final_ste
         t = step * dt
         lanes_record(t, reference, S, PT, tau_d, k1, events, record)
         for i in range(count):
-            if alive[i]:
-                if events[i] != 0.0:
-                    _stop(i, STATUS_SINGULAR, step, S, alive, statuses, final_steps, final_states)
-                else:
-                    run_update(metrics[i], t, record[i], record[LANES + i], record[2 * LANES + i], record[3 * LANES + i],
-                               record[4 * LANES + i], record[5 * LANES + i], record[6 * LANES + i])
+            if alive[i] and events[i] != 0.0:
+                _stop(i, STATUS_SINGULAR, step, S, ACC, alive, statuses, final_steps, final_states, metrics)
+        metrics_update(t, record, ACC)
         if step == n_steps or not alive.any():
             break
         reference_half = reference_at(t + half, first)
@@ -363,21 +410,18 @@ def run_chunk(rows, states0, n_steps, settings, metrics_out, statuses, final_ste
         event_sum += events
         for i in range(count):
             if alive[i] and event_sum[i] != 0.0:
-                _stop(i, STATUS_SINGULAR, step, S, alive, statuses, final_steps, final_states)
+                _stop(i, STATUS_SINGULAR, step, S, ACC, alive, statuses, final_steps, final_states, metrics)
         _combine(S, sixth, k1, k2, k3, k4)
+        state_check(S, PT, status)
         for i in range(count):
-            if alive[i]:
-                for k in range(n):
-                    column[k] = S[k * LANES + i]
-                status = state_status(column, rows[i, L.P_STATE_BOUND])
-                if status != STATUS_OK:
-                    _stop(i, status, step + 1, S, alive, statuses, final_steps, final_states)
+            if alive[i] and status[i] != STATUS_OK:
+                _stop(i, int(status[i]), step + 1, S, ACC, alive, statuses, final_steps, final_states, metrics)
         if not alive.any():
             break
         tau_d, tau_d_next = tau_d_next, tau_d
     for i in range(count):
         if alive[i]:
-            _stop(i, STATUS_OK, n_steps, S, alive, statuses, final_steps, final_states)
+            _stop(i, STATUS_OK, n_steps, S, ACC, alive, statuses, final_steps, final_states, metrics)
         run_finish(metrics[i], metrics_out[i])
 
 
@@ -401,7 +445,7 @@ from nftsm.dynamics.disturbances import paper_disturbance
 from nftsm.kernel import layout as L
 from nftsm.kernel.closed_loop import (commanded_torques, disturbance_at, reduced_plant_rate_with_trig, reference_at,
                                       speed_errors)
-from nftsm.kernel.lockstep import LANES, RECORD_ROWS, NoAliasCompiler, stack_vector, _combine, _disturbances, _stage, _stop
+from nftsm.kernel.lockstep import LANES, RECORD_ROWS, NoAliasCompiler, lane_column, stack_vector, _combine, _disturbances, _stage, _stop
 from nftsm.kernel.mathmode import inlined_twin, mode_sincos
 from nftsm.kernel.online_metrics import RUN_SLOTS, run_finish, run_start, run_update
 from nftsm.kernel.rk4 import STATUS_OK, STATUS_SINGULAR, state_status
@@ -415,6 +459,8 @@ KERNEL = {kernel!r}
 DISTURBED = {disturbed!r}
 LANE_OPTIONS = dict(cache=True, error_model="numpy", _nrt=False, pipeline_class=NoAliasCompiler)
 paper_disturbance = inlined_twin(paper_disturbance)
+run_update = inlined_twin(run_update)
+state_status = inlined_twin(state_status)
 
 
 """
@@ -513,12 +559,15 @@ def _combine(S, sixth, k1, k2, k3, k4):
 
 
 @njit(error_model="numpy")
-def _stop(i, status, step, S, alive, statuses, final_steps, final_states):
-    """Robot ``i`` ends with ``status`` at grid index ``step`` in its current state (lane ``i`` of ``S``)."""
+def _stop(i, status, step, S, ACC, alive, statuses, final_steps, final_states, metrics):
+    """Robot ``i`` ends with ``status`` at grid index ``step`` in its current state and with its
+    current accumulator (lane ``i`` of ``S`` and ``ACC``)."""
     statuses[i] = status
     final_steps[i] = step
     for k in range(final_states.shape[1]):
         final_states[i, k] = S[k * LANES + i]
+    for k in range(metrics.shape[1]):
+        metrics[i, k] = ACC[k * LANES + i]
     alive[i] = False
 
 
@@ -534,20 +583,22 @@ def rk4_lockstep_metrics(shape: LaneShape, params, states0, n_steps, settings, m
 
 _F8 = types.Array(types.float64, 1, "C")
 _LANE_TYPES = (types.float64, types.UniTuple(types.float64, 7), _F8, _F8, _F8, _F8, _F8)
+_LOOP_TYPES = {"lanes": _LANE_TYPES, "metrics_update": (types.float64, _F8, _F8), "state_check": (_F8, _F8, _F8)}
 
 
 def compiled_lane_loops(shape: LaneShape):
     """The shape's ``(lanes, lanes_record)``, compiled (or loaded from the cache) for the kernel's
     argument types under :func:`compiling`, before the rest of the kernel compiles at LLVM's
     own width (so the width applies to the lane loops alone)."""
-    lanes, lanes_record = lane_loops(shape)
-    disturbances = kernel_module(shape).disturbances
-    if not lanes.signatures or not lanes_record.signatures or not disturbances.signatures:
+    module = kernel_module(shape)
+    loops = {module.lanes: _LANE_TYPES, module.lanes_record: (*_LANE_TYPES, _F8),
+             module.disturbances: (types.float64, types.Array(types.float64, 2, "C"), _F8, _F8),
+             module.metrics_update: _LOOP_TYPES["metrics_update"], module.state_check: _LOOP_TYPES["state_check"]}
+    if not all(loop.signatures for loop in loops):
         with compiling(shape):
-            lanes.compile(_LANE_TYPES)
-            lanes_record.compile((*_LANE_TYPES, _F8))
-            disturbances.compile((types.float64, types.Array(types.float64, 2, "C"), _F8, _F8))
-    return lanes, lanes_record
+            for loop, signature in loops.items():
+                loop.compile(signature)
+    return module.lanes, module.lanes_record
 
 
 @contextlib.contextmanager
@@ -587,12 +638,13 @@ def compiling(shape: LaneShape):
         yield
 
 
-def lane_loop_ir(shape: LaneShape) -> str:
-    """The optimised LLVM IR of the shape's ``lanes`` loop, compiled for the kernel's argument types
-    as the kernel compiles it (the tests assert from it that the loop is vectorised)."""
-    lanes, _ = lane_loops(shape)
+def lane_loop_ir(shape: LaneShape, name: str = "lanes") -> str:
+    """The optimised LLVM IR of one of the shape's lane loops (``lanes``, ``metrics_update`` or
+    ``state_check``), compiled for the kernel's argument types as the kernel compiles it (the
+    tests assert from it that the loop is vectorised)."""
+    loop = getattr(kernel_module(shape), name)
     # a copy compiled here (a function loaded from numba's cache keeps no IR), as the kernel's is
-    copy = njit(error_model="numpy", _nrt=False, pipeline_class=NoAliasCompiler)(lanes.py_func)
+    copy = njit(error_model="numpy", _nrt=False, pipeline_class=NoAliasCompiler)(loop.py_func)
     with compiling(shape):
-        copy.compile(_LANE_TYPES)
+        copy.compile(_LOOP_TYPES[name])
     return copy.inspect_llvm(copy.signatures[0])
