@@ -56,3 +56,15 @@ def test_public_names_stay_what_they_are_after_their_modules_are_imported():
     for name, value in before.items():
         assert getattr(nftsm, name) is value, name
     assert callable(nftsm.simulate) and callable(nftsm.compare)
+
+
+def test_a_single_run_imports_no_scipy_integrate_or_special():
+    """``nftsm run`` of a shipped scenario needs neither (0.3 s of imports in a fresh process):
+    the settling-time bounds import them when they are called."""
+    import subprocess
+    import sys
+
+    code = ("import sys; from nftsm import load_scenario, simulate; simulate(load_scenario('paper-sine', "
+            "{'simulation.duration': 0.1})); print(sorted(m for m in ('scipy.integrate', 'scipy.special') if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], check=True, capture_output=True, text=True).stdout
+    assert out.strip() == "[]"

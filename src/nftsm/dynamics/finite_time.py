@@ -40,8 +40,6 @@ import warnings
 from dataclasses import dataclass
 from fractions import Fraction
 
-from scipy import integrate, special
-
 from nftsm.control.nftsm import nftsm_reaching_law
 
 __all__ = [
@@ -268,6 +266,8 @@ def settle_time_quadrature(e0, *, alpha, beta, p, q, g, h) -> float:
     if big_e > e_split:
         pieces.append((far, math.log(e_split), math.log(big_e)))
 
+    from scipy import integrate  # here, not at import: a run of the CLI does not need scipy (0.3 s to import)
+
     value = 0.0
     abserr = 0.0
     with warnings.catch_warnings():
@@ -292,6 +292,8 @@ def _hyp_beta(a: float, b: float, x: float) -> float:
     Uses :math:`x^a (1-x)^b\,{}_2F_1(a+b, 1; a+1; x)/a`, the Pfaff-transformed form of
     :math:`x^a\,{}_2F_1(a, 1-b; a+1; x)/a`; the series argument ``x`` is at most 1/2.
     """
+    from scipy import special
+
     return x**a * (1.0 - x) ** b / a * float(special.hyp2f1(a + b, 1.0, a + 1.0, x))
 
 
@@ -484,6 +486,8 @@ def settle_time_paper_eq18(e0, *, alpha, beta, p, q, g, h) -> float:
     b_par = (p - q) * h / (p * (g - h))
     c_par = (p * g - q * h) / (p * (g - h))
     z = -(lam2 / lam1) * v0 ** ((g - h) / (2 * h))
+    from scipy import special
+
     hyp = float(special.hyp2f1(a_par, b_par, c_par, z))
     return 2.0 * lam1 ** (-q / p) * p / (p - q) * v0 ** ((p - q) / (2 * p)) * hyp
 
