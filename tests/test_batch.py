@@ -1,5 +1,7 @@
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from nftsm.errors import SimulationDiverged
 from nftsm.scenario.schema import load_scenario
@@ -47,3 +49,15 @@ def test_a_diverging_run_is_a_row_not_a_crash(scenarios):
     assert np.isnan(rows[6]["iae_x_e"])
     assert all(row["diverged"] == 0.0 for i, row in enumerate(rows) if i != 6)
     assert all(row.keys() == rows[0].keys() for row in rows)
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.lists(st.one_of(st.floats(allow_nan=True, allow_infinity=True), st.sampled_from([0.0, -0.0, np.pi, -np.pi])),
+                max_size=12),
+       st.floats(-4.0, 4.0))
+def test_unwrapped_is_numpys_unwrap_bit_for_bit(values, step):
+    from nftsm.result import unwrapped
+
+    for angle in (np.array(values), np.cumsum(np.full(len(values), step)) - 0.0 * np.array(values)):
+        expected = np.unwrap(angle)
+        assert unwrapped(angle).tobytes() == expected.tobytes(), angle

@@ -111,7 +111,7 @@ def test_the_generated_source_unrolls_the_nodes_and_names_only_package_functions
     params = __import__("nftsm.kernel.lowering", fromlist=["build_parameters"]).build_parameters(load_scenario("paper-sine"))
     shape = lane_shape(params, load_scenario("paper-sine").controller.law)
     source = module_source(shape)
-    assert source.count("rbf_activation(") == 2 * 2 * shape.nodes  # both channels, in lanes and lanes_record
+    assert source.count("rbf_activation(") == 3 * 2 * shape.nodes  # both channels, in lanes, lanes_record and lanes_trace
     assert "for j" not in source and "range(64)" in source
     assert "math." not in source  # no equation is written in the generated code
 
@@ -236,3 +236,45 @@ def test_the_paper_disturbance_alone_gets_its_own_lane_loop():
     assert not shapes["none"].paper_disturbance and not shapes["none"].disturbed
     assert "paper_disturbance(" in module_source(shapes["paper"]).split("def disturbances")[1]
     assert "_disturbances(t, rows, TD)" in module_source(shapes["step"]).split("def disturbances")[1]
+
+
+def _same_bits(a, b):
+    return a.shape == b.shape and a.dtype == b.dtype and a.tobytes() == b.tobytes()
+
+
+@pytest.mark.parametrize("overrides", [{}, {"simulation.math": "fast"}], ids=["libm", "fast"])
+def test_simulate_batch_in_lockstep_gives_the_results_of_simulate_bit_for_bit(overrides):
+    from nftsm.errors import SimulationDiverged
+    from nftsm.kernel.lowering import build_parameters
+    from nftsm.simulation.batch import simulate_batch
+    from nftsm.simulation.single import simulate
+
+    scenarios = monte_carlo(LANES + 5, seed=11, **overrides)
+    scenarios[3] = scenarios[3].with_overrides({"simulation.state_bound": 0.5})  # stops early, out of bound
+    scenarios[50] = scenarios[50].with_overrides({"mismatch.m": 1e-9})  # a controller that blows up
+    groups = _lockstep_groups(np.array([build_parameters(s) for s in scenarios]), scenarios[0].controller.law, True)
+    assert [shape is not None for shape, _ in groups] == [True]
+    batch = simulate_batch(scenarios, threads=2)
+    diverged = 0
+    for scenario, outcome in zip(scenarios, batch):
+        try:
+            single = simulate(scenario)
+        except SimulationDiverged as error:
+            assert isinstance(outcome, SimulationDiverged) and str(outcome) == str(error)
+            diverged += 1
+            continue
+        assert outcome.signals.keys() == single.signals.keys()
+        assert all(_same_bits(outcome[name], single[name]) for name in single.signals)
+        assert _same_bits(outcome.weights, single.weights)
+    assert diverged >= 1 and isinstance(batch[3], SimulationDiverged)
+
+
+def test_a_batch_result_owns_its_arrays():
+    """The lockstep batch reuses its trace buffers from call to call: a Result must not see the next call's robots."""
+    from nftsm.simulation.batch import simulate_batch
+
+    scenarios = monte_carlo(3 * LANES, seed=12)
+    first, *_, last = simulate_batch(scenarios, threads=1)  # three calls of 64 robots, one buffer
+    assert not np.shares_memory(first["x"], last["x"]) and not np.shares_memory(first.weights, last.weights)
+    again = simulate_batch(scenarios[:1])[0]
+    assert all(_same_bits(first[name], again[name]) for name in again.signals)

@@ -281,7 +281,21 @@ def result_from_trace(scenario: Scenario, trace: np.ndarray, weight_trace: np.nd
     """
     from nftsm.kernel.layout import SIGNALS
 
-    signals = {name: (trace[:, i].copy() if copy else trace[:, i]) for i, name in enumerate(SIGNALS)}
-    signals["theta_r"] = np.unwrap(signals["theta_r"])
+    columns = np.ascontiguousarray(trace.T) if copy else trace.T  # one copy, each signal a contiguous row
+    signals = dict(zip(SIGNALS, columns))
+    signals["theta_r"] = unwrapped(signals["theta_r"])
     weights = weight_trace.reshape(trace.shape[0], 2, scenario.estimator.nodes)
     return Result(signals=signals, weights=weights, scenario=scenario, provenance=provenance)
+
+
+def unwrapped(angle: np.ndarray) -> np.ndarray:
+    """``numpy.unwrap(angle)``, the same bits, without its work when no step reaches pi (the usual case).
+
+    Then ``unwrap`` adds a zero correction to every sample after the first, which only turns a
+    ``-0.0`` into ``0.0``; so does this.
+    """
+    if angle.shape[0] > 1 and np.all(np.abs(np.diff(angle)) < np.pi):  # False for NaN: unwrap decides
+        out = angle.copy()
+        out[1:] += 0.0
+        return out
+    return np.unwrap(angle)

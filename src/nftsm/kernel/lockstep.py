@@ -59,7 +59,7 @@ from numba.extending import intrinsic
 from nftsm.kernel import layout as L
 from nftsm.kernel.closed_loop import disturbance_at, reference_at
 from nftsm.kernel.jit import source_digest
-from nftsm.kernel.online_metrics import RUN_SLOTS, run_finish, run_start
+from nftsm.kernel.online_metrics import RUN_METRICS, RUN_SLOTS, run_finish, run_start
 from nftsm.kernel.rk4 import STATUS_OK, STATUS_SINGULAR
 from nftsm.result import write_atomic
 
@@ -68,6 +68,17 @@ LANES = 64
 
 RECORD_ROWS = 7
 """What a record keeps of each robot for the metrics: ``x_e, y_e, theta_e, e1, e2, tau1, tau2``."""
+
+_METRIC_RECORD = ("x_e", "y_e", "theta_e", "e1", "e2", "tau1", "tau2")
+# what the trace record of a lane holds, row L.S_<name> for each of the kernel's signals
+_TRACE_RECORD = {
+    "t": "t", "x": "S[0, i]", "y": "S[1, i]", "theta": "theta", "x_r": "reference[0]", "y_r": "reference[1]",
+    "theta_r": "reference[2]", "v_r": "reference[3]", "w_r": "reference[4]", "x_e": "x_e", "y_e": "y_e",
+    "theta_e": "theta_e", "v": "v", "w": "w", "v_c": "v_c", "w_c": "w_c", "e1": "e1", "e2": "e2", "tau1": "tau1",
+    "tau2": "tau2", "tau1_cmd": "tau1_cmd", "tau2_cmd": "tau2_cmd", "delta1": "delta1", "delta2": "delta2",
+    "delta_hat1": "delta_hat1", "delta_hat2": "delta_hat2", "s1": "out[2]", "s2": "out[3]", "xi1": "xi1",
+    "event": "event",
+}
 
 
 class NoAliasCompiler(Compiler):
@@ -223,8 +234,14 @@ def lockstep_key(params: np.ndarray, law) -> tuple | None:
     return shape, params[L.P_DT], reference
 
 
-def _lane_body(shape: LaneShape, record: bool) -> str:
-    """Source of one lane loop: the closed loop of one robot at time ``t``, for lane ``i``."""
+def _lane_body(shape: LaneShape, record: str | None) -> str:
+    """Source of one lane loop: the closed loop of one robot at time ``t``, for lane ``i``.
+
+    ``record`` is what the loop also writes into ``REC``: nothing (None), the
+    :data:`RECORD_ROWS` values the metrics need (``"metrics"``), or every signal of the
+    one-by-one kernel's record, row ``L.S_<name>`` (``"trace"``: what
+    :func:`~nftsm.kernel.closed_loop.control_law_with_trig` and
+    :func:`~nftsm.kernel.closed_loop.record_disturbance` write, by the same functions)."""
     n = shape.nodes
     weights1 = L.PLANT_DIM_REDUCED
     observer = weights1 + 2 * n
@@ -271,8 +288,15 @@ def _lane_body(shape: LaneShape, record: bool) -> str:
     ]
     lines += [f"    RATE[{law_start + k}, i] = law_rate[{k}]" for k in range(shape.law_states)]
     lines.append("    EV[i] = event")
-    if record:
-        lines += [f"    REC[{k}, i] = {name}" for k, name in enumerate(("x_e", "y_e", "theta_e", "e1", "e2", "tau1", "tau2"))]
+    if record == "metrics":
+        lines += [f"    REC[{k}, i] = {name}" for k, name in enumerate(_METRIC_RECORD)]
+    elif record == "trace":
+        lines += [
+            f"    xi1 = kinematic_lyapunov(x_e, y_e, theta_e, PT[{L.P_K2}, i])",
+            "    delta1, delta2 = disturbance_acceleration(",
+            f"        theta, TD[0, i], TD[1, i], TD[2, i], PT[{L.P_MASS}, i], PT[{L.P_INERTIA}, i])",
+        ]
+        lines += [f"    REC[{L.SIGNALS.index(name)}, i] = {value}" for name, value in _TRACE_RECORD.items()]
     head = [
         f"law_state = stack_vector({shape.law_states})",
         f"law_rate = stack_vector({shape.law_states})",
@@ -292,11 +316,13 @@ def _flat_rows(lines: list[str]) -> str:
 
 def lane_source(shape: LaneShape) -> str:
     """Source of the lane loops of a shape: ``lanes`` (rates and events), ``lanes_record`` (also
-    the record of :data:`RECORD_ROWS`), ``disturbances`` (the disturbance at a time),
+    the record of :data:`RECORD_ROWS`), ``lanes_trace`` (also the trace's record of
+    ``N_SIGNALS`` rows), ``disturbances`` (the disturbance at a time),
     ``metrics_update`` (each lane's accumulator by one record) and ``state_check`` (each lane's
     state status)."""
-    return (f"def lanes(t, reference, S, PT, TD, RATE, EV):\n{_lane_body(shape, False)}\n\n\n"
-            f"def lanes_record(t, reference, S, PT, TD, RATE, EV, REC):\n{_lane_body(shape, True)}\n\n\n"
+    return (f"def lanes(t, reference, S, PT, TD, RATE, EV):\n{_lane_body(shape, None)}\n\n\n"
+            f"def lanes_record(t, reference, S, PT, TD, RATE, EV, REC):\n{_lane_body(shape, 'metrics')}\n\n\n"
+            f"def lanes_trace(t, reference, S, PT, TD, RATE, EV, REC):\n{_lane_body(shape, 'trace')}\n\n\n"
             f"def disturbances(t, rows, PT, TD):\n{_disturbance_body(shape)}\n\n\n"
             f"def metrics_update(t, REC, ACC):\n{_metrics_body()}\n\n\n"
             f"def state_check(S, PT, STATUS):\n{_state_check_body(shape)}\n")
@@ -340,18 +366,22 @@ def _disturbance_body(shape: LaneShape) -> str:
 # The lane loops of the module being generated. A generated module (:func:`kernel_module`) binds
 # them, then compiles its own copy of :func:`run_chunk` and :func:`run_lanes`, whose source is
 # taken from here; the two functions below are never compiled in this module.
-lanes = lanes_record = disturbances = metrics_update = state_check = None
+lanes = lanes_record = lanes_trace = disturbances = metrics_update = state_check = None
 
 
-def run_chunk(rows, states0, n_steps, settings, metrics_out, statuses, final_steps, final_states):
-    """Up to :data:`LANES` robots in lockstep: :func:`nftsm.kernel.rk4.rk4_metrics` of each, as one loop.
+def run_chunk(rows, states0, n_steps, settings, metrics_out, traces, weight_traces, statuses, final_steps, final_states):
+    """Up to :data:`LANES` robots in lockstep: :func:`nftsm.kernel.rk4.rk4_metrics` or
+    :func:`nftsm.kernel.rk4.rk4_trajectory` of each, as one loop.
 
     The steps of :func:`nftsm.kernel.rk4._advance_span` under continuous control, for all lanes
-    at once: the record at each grid time (the first stage), its metric update, the three other
-    stages, the events and the RK4 update, then the state check. A robot that stops (an event,
-    a non-finite or out-of-bound state) keeps its status, step, state and metrics; its lane runs
-    on and is ignored. Arguments as :func:`nftsm.kernel.rk4.rk4_robots_metrics`, for the chunk's rows.
+    at once: the record at each grid time (the first stage), its trace rows or its metric update,
+    the three other stages, the events and the RK4 update, then the state check. A robot that
+    stops (an event, a non-finite or out-of-bound state) keeps its status, step, state, trace and
+    metrics; its lane runs on and is ignored. Arguments as
+    :func:`nftsm.kernel.rk4.rk4_robots_metrics` and :func:`nftsm.kernel.rk4.rk4_robots`, for the
+    chunk's rows: the traces are kept when ``traces`` has rows, else the metrics.
     """
+    keep_trace = traces.shape[0] > 0
     count = rows.shape[0]
     n = states0.shape[1]
     # flat (rows, LANES) blocks; lanes past ``count`` repeat the last robot, and are dropped
@@ -364,7 +394,9 @@ def run_chunk(rows, states0, n_steps, settings, metrics_out, statuses, final_ste
             PT[k * LANES + i] = rows[robot, k]
         for k in range(n):
             S[k * LANES + i] = states0[robot, k]
-        run_start(lane_column(ACC, i, RUN_SLOTS), settings[robot, 0], settings[robot, 1], settings[robot, 2], settings[robot, 3])
+        if not keep_trace:
+            run_start(lane_column(ACC, i, RUN_SLOTS), settings[robot, 0], settings[robot, 1], settings[robot, 2],
+                      settings[robot, 3])
     stage = np.empty(n * LANES)
     k1 = np.empty(n * LANES)
     k2 = np.empty(n * LANES)
@@ -373,7 +405,7 @@ def run_chunk(rows, states0, n_steps, settings, metrics_out, statuses, final_ste
     tau_d = np.empty(3 * LANES)
     tau_d_half = np.empty(3 * LANES)
     tau_d_next = np.empty(3 * LANES)
-    record = np.empty(RECORD_ROWS * LANES)
+    record = np.empty((L.N_SIGNALS if keep_trace else RECORD_ROWS) * LANES)
     events = np.empty(LANES)
     event_sum = np.empty(LANES)
     status = np.empty(LANES)
@@ -387,11 +419,17 @@ def run_chunk(rows, states0, n_steps, settings, metrics_out, statuses, final_ste
     disturbances(0.0, rows, PT, tau_d)
     for step in range(n_steps + 1):
         t = step * dt
-        lanes_record(t, reference, S, PT, tau_d, k1, events, record)
+        if keep_trace:
+            lanes_trace(t, reference, S, PT, tau_d, k1, events, record)
+        else:
+            lanes_record(t, reference, S, PT, tau_d, k1, events, record)
         for i in range(count):
             if alive[i] and events[i] != 0.0:
                 _stop(i, STATUS_SINGULAR, step, S, ACC, alive, statuses, final_steps, final_states, metrics)
-        metrics_update(t, record, ACC)
+        if keep_trace:
+            _trace_rows(step, record, S, alive, traces, weight_traces)
+        else:
+            metrics_update(t, record, ACC)
         if step == n_steps or not alive.any():
             break
         reference_half = reference_at(t + half, first)
@@ -422,30 +460,33 @@ def run_chunk(rows, states0, n_steps, settings, metrics_out, statuses, final_ste
     for i in range(count):
         if alive[i]:
             _stop(i, STATUS_OK, n_steps, S, ACC, alive, statuses, final_steps, final_states, metrics)
-        run_finish(metrics[i], metrics_out[i])
+        if not keep_trace:
+            run_finish(metrics[i], metrics_out[i])
 
 
-def run_lanes(params, states0, n_steps, settings, metrics_out, statuses, final_steps, final_states):
+def run_lanes(params, states0, n_steps, settings, metrics_out, traces, weight_traces, statuses, final_steps, final_states):
     """:func:`run_chunk` over chunks of :data:`LANES` robots, the chunks in parallel (threads take chunks, not steps)."""
     robots = params.shape[0]
     for chunk in prange((robots + LANES - 1) // LANES):
         a = chunk * LANES
         b = min(a + LANES, robots)
-        run_chunk(params[a:b], states0[a:b], n_steps, settings[a:b], metrics_out[a:b], statuses[a:b],
-                  final_steps[a:b], final_states[a:b])
+        run_chunk(params[a:b], states0[a:b], n_steps, settings[a:b], metrics_out[a:b], traces[a:b], weight_traces[a:b],
+                  statuses[a:b], final_steps[a:b], final_states[a:b])
 
 
 _HEADER = """\
 # Generated by nftsm.kernel.lockstep for {shape!r}: do not edit (a new file replaces it).
 from numba import njit, prange
 import numpy as np
+from nftsm.control.kinematic import kinematic_lyapunov
 from nftsm.control.rbf import rbf_activation, rbf_node
 from nftsm.control.registry import get_law
 from nftsm.dynamics.disturbances import paper_disturbance
+from nftsm.dynamics.robot import disturbance_acceleration
 from nftsm.kernel import layout as L
 from nftsm.kernel.closed_loop import (commanded_torques, disturbance_at, reduced_plant_rate_with_trig, reference_at,
                                       speed_errors)
-from nftsm.kernel.lockstep import LANES, RECORD_ROWS, NoAliasCompiler, lane_column, stack_vector, _combine, _disturbances, _stage, _stop
+from nftsm.kernel.lockstep import LANES, RECORD_ROWS, NoAliasCompiler, lane_column, stack_vector, _combine, _disturbances, _stage, _stop, _trace_rows
 from nftsm.kernel.mathmode import inlined_twin, mode_sincos
 from nftsm.kernel.online_metrics import RUN_SLOTS, run_finish, run_start, run_update
 from nftsm.kernel.rk4 import STATUS_OK, STATUS_SINGULAR, state_status
@@ -559,6 +600,18 @@ def _combine(S, sixth, k1, k2, k3, k4):
 
 
 @njit(error_model="numpy")
+def _trace_rows(step, record, S, alive, traces, weight_traces):
+    """Row ``step`` of each running robot's trace (its lane of the trace record) and of its
+    weight trace (its RBF weights, the state rows after the reduced plant's)."""
+    for i in range(alive.shape[0]):
+        if alive[i]:
+            for k in range(traces.shape[2]):
+                traces[i, step, k] = record[k * LANES + i]
+            for k in range(weight_traces.shape[2]):
+                weight_traces[i, step, k] = S[(L.PLANT_DIM_REDUCED + k) * LANES + i]
+
+
+@njit(error_model="numpy")
 def _stop(i, status, step, S, ACC, alive, statuses, final_steps, final_states, metrics):
     """Robot ``i`` ends with ``status`` at grid index ``step`` in its current state and with its
     current accumulator (lane ``i`` of ``S`` and ``ACC``)."""
@@ -578,7 +631,26 @@ def rk4_lockstep_metrics(shape: LaneShape, params, states0, n_steps, settings, m
     Same arguments and outputs (``law`` replaced by ``shape``), and the same results bit for bit.
     """
     compiled_lane_loops(shape)
-    lockstep_kernel(shape)(params, states0, n_steps, settings, metrics_out, statuses, final_steps, final_states)
+    lockstep_kernel(shape)(params, states0, n_steps, settings, metrics_out, _NO_TRACE, _NO_TRACE, statuses, final_steps,
+                           final_states)
+
+
+def rk4_lockstep(shape: LaneShape, params, states0, n_steps, traces, weight_traces, statuses, final_steps,
+                 final_states) -> None:
+    """:func:`nftsm.kernel.rk4.rk4_robots` in lockstep, for robots of one :func:`lockstep_key`.
+
+    Same arguments and outputs (``law`` replaced by ``shape``): the same traces, weight traces,
+    statuses, last steps and last states bit for bit (a stopped robot's trace rows are those
+    before it stopped, the rest unwritten, as in the one-by-one kernel).
+    """
+    compiled_lane_loops(shape)
+    lockstep_kernel(shape)(params, states0, n_steps, _NO_SETTINGS, _NO_METRICS, traces, weight_traces, statuses,
+                           final_steps, final_states)
+
+
+_NO_TRACE = np.empty((0, 0, 0))
+_NO_SETTINGS = np.empty((0, 4))
+_NO_METRICS = np.empty((0, RUN_METRICS))
 
 
 _F8 = types.Array(types.float64, 1, "C")
@@ -591,7 +663,7 @@ def compiled_lane_loops(shape: LaneShape):
     argument types under :func:`compiling`, before the rest of the kernel compiles at LLVM's
     own width (so the width applies to the lane loops alone)."""
     module = kernel_module(shape)
-    loops = {module.lanes: _LANE_TYPES, module.lanes_record: (*_LANE_TYPES, _F8),
+    loops = {module.lanes: _LANE_TYPES, module.lanes_record: (*_LANE_TYPES, _F8), module.lanes_trace: (*_LANE_TYPES, _F8),
              module.disturbances: (types.float64, types.Array(types.float64, 2, "C"), _F8, _F8),
              module.metrics_update: _LOOP_TYPES["metrics_update"], module.state_check: _LOOP_TYPES["state_check"]}
     if not all(loop.signatures for loop in loops):

@@ -24,7 +24,7 @@ import numpy as np
 from nftsm.budget import check_memory
 from nftsm.errors import SimulationDiverged
 from nftsm.kernel import layout as L
-from nftsm.kernel.lockstep import LANES, lockstep_key, rk4_lockstep_metrics
+from nftsm.kernel.lockstep import LANES, lockstep_key, rk4_lockstep, rk4_lockstep_metrics
 from nftsm.kernel.lowering import build_parameters, initial_state
 from nftsm.kernel.online_metrics import RUN_METRIC_NAMES, RUN_METRICS
 from nftsm.kernel.rk4 import STATUS_OK, rk4_robots, rk4_robots_metrics
@@ -61,21 +61,23 @@ def _batch_key(scenario: Scenario, params: np.ndarray):
             scenario.simulation.n_steps, scenario.estimator.nodes)
 
 
-def simulate_batch(scenarios: Sequence[Scenario], threads: int | None = None) -> list[Result | SimulationDiverged]:
+def simulate_batch(scenarios: Sequence[Scenario], threads: int | None = None,
+                   lockstep: bool = True) -> list[Result | SimulationDiverged]:
     """Simulate scenarios in compiled, parallel chunks; one Result (or the divergence) each, in order.
 
     Scenarios that need another path (``solve_ivp``, the MuJoCo plant) run one by one through
     :func:`~nftsm.simulation.single.simulate`. ``threads`` caps numba's threads for this call.
+    With ``lockstep``, robots that can run in lockstep (:mod:`nftsm.kernel.lockstep`: at least
+    :data:`~nftsm.kernel.lockstep.LANES` of one shape, time step and reference, whose traces for
+    ``LANES`` robots per thread fit the memory budget) do, in calls of ``LANES`` robots per
+    thread; their Results are the same bit for bit either way.
     """
     out: list = [None] * len(scenarios)
 
     def keep(index, outcome):
-        if isinstance(outcome, Result) and outcome.provenance.get("batch"):  # views of reused buffers
-            outcome = Result(signals={name: values.copy() for name, values in outcome.signals.items()},
-                             weights=outcome.weights.copy(), scenario=outcome.scenario, provenance=outcome.provenance)
         out[index] = outcome
 
-    _simulate_each(scenarios, threads, keep)
+    _simulate_each(scenarios, threads, keep, lockstep)
     return out
 
 
@@ -118,22 +120,40 @@ def _numba_threads(threads: int | None):
         numba.set_num_threads(previous_threads)
 
 
-def _simulate_each(scenarios: Sequence[Scenario], threads: int | None, consume) -> None:
+def _simulate_each(scenarios: Sequence[Scenario], threads: int | None, consume, lockstep: bool = False) -> None:
     """Simulate every scenario and call ``consume(index, outcome)`` for each (in no set order).
 
-    ``outcome`` is a :class:`Result` or the :class:`SimulationDiverged`. A Result of the compiled
-    path (``provenance["batch"]``) holds *views* of trace buffers that the next chunk
-    overwrites: ``consume`` must use or copy it before returning.
+    ``outcome`` is a :class:`Result` or the :class:`SimulationDiverged`. ``lockstep`` as
+    :func:`simulate_batch`.
     """
+    import numba
+
     with _numba_threads(threads):
         for (_, p_len, n_len, n_steps, nodes), members in _compiled_groups(scenarios, lambda i, s: consume(i, _simulate_slow(s))):
-            # one set of trace buffers per group, reused by its chunks: fresh ones cost a page
-            # fault per 4 kB on first touch, which serialises the threads in the kernel
-            size = min(CHUNK, len(members))
-            check_memory(members[0][2], runs=size, copies=1)
-            buffers = (np.empty((size, n_steps + 1, L.N_SIGNALS)), np.empty((size, n_steps + 1, 2 * nodes)))
-            for start in range(0, len(members), CHUNK):
-                _run_chunk(members[start:start + CHUNK], p_len, n_len, n_steps, buffers, consume)
+            params = np.array([member[3] for member in members])
+            for shape, rows in _lockstep_groups(params, members[0][2].controller.law, lockstep):
+                part = [members[row] for row in rows]
+                chunk = CHUNK if shape is None else LANES * numba.get_num_threads()
+                if shape is not None and not _fits_memory(part[0][2], chunk):
+                    shape, chunk = None, CHUNK
+                # one set of trace buffers per part, reused by its chunks: fresh ones cost a page
+                # fault per 4 kB on first touch, which serialises the threads in the kernel
+                size = min(chunk, len(part))
+                check_memory(part[0][2], runs=size, copies=1)
+                buffers = (np.empty((size, n_steps + 1, L.N_SIGNALS)), np.empty((size, n_steps + 1, 2 * nodes)))
+                for start in range(0, len(part), chunk):
+                    _run_chunk(part[start:start + chunk], p_len, n_len, n_steps, buffers, consume, shape)
+
+
+def _fits_memory(scenario: Scenario, runs: int) -> bool:
+    """Whether the traces of ``runs`` runs of ``scenario`` fit the memory budget (:func:`nftsm.budget.check_memory`)."""
+    from nftsm.errors import BudgetError
+
+    try:
+        check_memory(scenario, runs=runs, copies=1)
+    except BudgetError:
+        return False
+    return True
 
 
 def _chunk_inputs(chunk, p_len: int, n_len: int):
@@ -160,19 +180,24 @@ def _chunk_outputs(count, n_len):
     return np.zeros(count, dtype=np.int64), np.zeros(count, dtype=np.int64), np.empty((count, n_len))
 
 
-def _run_chunk(chunk, p_len, n_len, n_steps, buffers, consume):
+def _run_chunk(chunk, p_len, n_len, n_steps, buffers, consume, shape=None):
+    """The chunk's robots with traces: in lockstep for a ``shape`` (:func:`~nftsm.kernel.lockstep.rk4_lockstep`),
+    else one by one (:func:`~nftsm.kernel.rk4.rk4_robots`); ``consume`` of each one's outcome."""
     count = len(chunk)
     params, states0, law = _chunk_inputs(chunk, p_len, n_len)
     traces = buffers[0][:count]
     weights = buffers[1][:count]
     statuses, final_steps, final_states = _chunk_outputs(count, n_len)
-    rk4_robots(law, params, states0, n_steps, traces, weights, statuses, final_steps, final_states)
+    if shape is None:
+        rk4_robots(law, params, states0, n_steps, traces, weights, statuses, final_steps, final_states)
+    else:
+        rk4_lockstep(shape, params, states0, n_steps, traces, weights, statuses, final_steps, final_states)
     for row, (_, index, scenario, _) in enumerate(chunk):
         if statuses[row] != STATUS_OK:
             consume(index, _divergence(int(statuses[row]), final_steps[row], final_states[row], scenario))
             continue
-        consume(index, result_from_trace(scenario, traces[row], weights[row], {"seed": scenario.estimator.seed, "batch": True},
-                                         copy=False))
+        # copies: the buffers are reused by the next chunk
+        consume(index, result_from_trace(scenario, traces[row], weights[row].copy(), {"seed": scenario.estimator.seed, "batch": True}))
 
 
 def simulate_metrics(scenarios: Sequence[Scenario], threads: int | None = None, pose_tolerance: float = 1e-2,
