@@ -17,10 +17,13 @@ def test_single_run_benchmark_reports_time_and_rate():
 def test_batch_benchmark_reports_kernel_and_end_to_end_rates_per_size():
     from nftsm.studies.bench import batch_throughput
 
-    report = batch_throughput(sizes=(1, 3), duration=0.05)
-    assert set(report["kernel_robot_steps_per_s"]) == {"1", "3"} == set(report["end_to_end_robot_steps_per_s"])
+    report = batch_throughput(sizes=(1, 3, 64), duration=0.05)
+    assert set(report["kernel_robot_steps_per_s"]) == {"1", "3", "64"} == set(report["end_to_end_robot_steps_per_s"])
+    assert set(report["lockstep_trace_robot_steps_per_s_per_core"]) == {"64"}  # lockstep from one chunk of robots
+    assert report["end_to_end_fast_robot_steps_per_s"] == {}  # measured from 1000 robots
     assert report["threads"] >= 1
-    for table in ("kernel_robot_steps_per_s", "kernel_robot_steps_per_s_per_core", "end_to_end_robot_steps_per_s"):
+    for table in ("kernel_robot_steps_per_s", "kernel_robot_steps_per_s_per_core", "end_to_end_robot_steps_per_s",
+                  "lockstep_trace_robot_steps_per_s_per_core"):
         assert all(0 < rate < float("inf") for rate in report[table].values()), table
 
 

@@ -145,16 +145,21 @@ def batch_throughput(sizes=(1, 100, 1000, 10000), duration: float = 1.0) -> dict
 
     Robots are ``paper-sine`` under the paper's disturbance with their own RBF seed, initial
     speed error and mass/inertia mismatch, ``duration`` seconds each. ``kernel`` times one call
-    of :func:`nftsm.kernel.rk4.rk4_robots` on prepared arrays (the compiled batch alone);
-    ``end_to_end`` times :func:`nftsm.simulation.batch.simulate_batch` from scenarios to Results (parameter
-    building, chunks of :data:`nftsm.simulation.batch.CHUNK`, copying the traces out). Both use every
-    numba thread; ``per_core`` divides the kernel rate by the threads that had a robot to run,
-    ``min(threads, N)``. The kernel call writes the full traces of all ``N`` robots (about
+    of :func:`nftsm.kernel.rk4.rk4_robots` on prepared arrays (the compiled batch alone, one
+    robot per ``prange`` iteration) and ``lockstep_trace`` one of
+    :func:`nftsm.kernel.lockstep.rk4_lockstep` on the same arrays (for N >= ``LANES``: what
+    ``simulate_batch`` runs for these robots); ``end_to_end`` times
+    :func:`nftsm.simulation.batch.simulate_batch` from scenarios to Results (parameter building,
+    the calls, copying the traces out), in the scenario's default maths and, as
+    ``end_to_end_fast``, under ``simulation.math = "fast"`` (N >= 1000). All use every numba
+    thread; ``per_core`` divides a kernel rate by the threads that had a robot to run,
+    ``min(threads, N)``. A kernel call writes the full traces of all ``N`` robots (about
     3.2 GB for N = 10000); they are written once before the timing, so page faults of first
     touch are not timed.
     """
     import numba
 
+    from nftsm.kernel.lockstep import LANES, lane_shape, rk4_lockstep
     from nftsm.kernel.rk4 import rk4_robots
     from nftsm.scenario.schema import load_scenario
     from nftsm.simulation.batch import simulate_batch
@@ -166,7 +171,11 @@ def batch_throughput(sizes=(1, 100, 1000, 10000), duration: float = 1.0) -> dict
     threads = numba.get_num_threads()
     simulate_batch([base])  # compile or load the cache
     kernel = {}
+    lockstep_trace = {}
     end_to_end = {}
+    end_to_end_fast = {}
+    if max(sizes) >= 1000:
+        simulate_batch([base.with_overrides({"simulation.math": "fast"})] * LANES)  # compile or load the cache
     for n in sizes:
         scenarios, params, states0 = _batch_robots(base, n)
         traces = np.empty((n, n_steps + 1, L.N_SIGNALS))
@@ -179,14 +188,26 @@ def batch_throughput(sizes=(1, 100, 1000, 10000), duration: float = 1.0) -> dict
         elapsed = best_time(functools.partial(rk4_robots, law, params, states0, n_steps, traces, weights, statuses, final_steps, final_states),
                         3 if n <= 1000 else 1)
         kernel[str(n)] = n * n_steps / elapsed
+        if n >= LANES:
+            elapsed = best_time(functools.partial(rk4_lockstep, lane_shape(params[0], base.controller.law), params, states0,
+                                                  n_steps, traces, weights, statuses, final_steps, final_states),
+                                3 if n <= 1000 else 1)
+            lockstep_trace[str(n)] = n * n_steps / elapsed
         traces = weights = None  # free them before the end-to-end run
         started = time.perf_counter()
         simulate_batch(scenarios)
         end_to_end[str(n)] = n * n_steps / (time.perf_counter() - started)
+        if n >= 1000:
+            scenarios = [scenario.with_overrides({"simulation.math": "fast"}) for scenario in scenarios]
+            started = time.perf_counter()
+            simulate_batch(scenarios)
+            end_to_end_fast[str(n)] = n * n_steps / (time.perf_counter() - started)
     return {"duration_s": duration, "threads": threads,
             "kernel_robot_steps_per_s": kernel,
             "kernel_robot_steps_per_s_per_core": {n: rate / min(threads, int(n)) for n, rate in kernel.items()},
+            "lockstep_trace_robot_steps_per_s_per_core": {n: rate / min(threads, int(n)) for n, rate in lockstep_trace.items()},
             "end_to_end_robot_steps_per_s": end_to_end,
+            "end_to_end_fast_robot_steps_per_s": end_to_end_fast,
             **metrics_kernels([n for n in sizes if n >= 1000], duration)}
 
 
