@@ -54,7 +54,9 @@ def build_parameters(scenario: Scenario) -> np.ndarray:
     law = ctrl.law
     law_settings = np.asarray(law.lower(ctrl.settings), dtype=float)
     centres = rbf_centres(scenario).ravel()
-    noise = noise_block(dist.noise_seed, dist.noise_components, dist.noise_bandwidth)
+    # the block's size is fixed by the scenario; its draws are read only under the noise kind
+    noise = (noise_block(dist.noise_seed, dist.noise_components, dist.noise_bandwidth) if "noise" in dist.kinds
+             else np.zeros(6 * dist.noise_components))
     spline = spline_block(*ref.timed_points()) if ref.kind in SPLINE_KINDS else np.zeros(0)
     centres_offset = L.P_FIXED
     noise_offset = centres_offset + centres.size
