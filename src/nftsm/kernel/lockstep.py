@@ -660,12 +660,13 @@ _LOOP_TYPES = {"lanes": _LANE_TYPES, "metrics_update": (types.float64, _F8, _F8)
 
 def compiled_lane_loops(shape: LaneShape):
     """The shape's ``(lanes, lanes_record)``, compiled (or loaded from the cache) for the kernel's
-    argument types under :func:`compiling`, before the rest of the kernel compiles at LLVM's
-    own width (so the width applies to the lane loops alone)."""
+    argument types under :func:`compiling`, with ``lanes_trace`` and ``disturbances``, before the
+    rest of the kernel compiles at LLVM's own width (so the width applies to the closed-loop lane
+    loops alone: ``metrics_update`` and ``state_check`` vectorise at LLVM's width, and under a
+    forced one LLVM prints a remark for a loop of ``metrics_update`` it leaves scalar)."""
     module = kernel_module(shape)
     loops = {module.lanes: _LANE_TYPES, module.lanes_record: (*_LANE_TYPES, _F8), module.lanes_trace: (*_LANE_TYPES, _F8),
-             module.disturbances: (types.float64, types.Array(types.float64, 2, "C"), _F8, _F8),
-             module.metrics_update: _LOOP_TYPES["metrics_update"], module.state_check: _LOOP_TYPES["state_check"]}
+             module.disturbances: (types.float64, types.Array(types.float64, 2, "C"), _F8, _F8)}
     if not all(loop.signatures for loop in loops):
         with compiling(shape):
             for loop, signature in loops.items():
@@ -717,6 +718,6 @@ def lane_loop_ir(shape: LaneShape, name: str = "lanes") -> str:
     loop = getattr(kernel_module(shape), name)
     # a copy compiled here (a function loaded from numba's cache keeps no IR), as the kernel's is
     copy = njit(error_model="numpy", _nrt=False, pipeline_class=NoAliasCompiler)(loop.py_func)
-    with compiling(shape):
+    with compiling(shape) if name == "lanes" else contextlib.nullcontext():
         copy.compile(_LOOP_TYPES[name])
     return copy.inspect_llvm(copy.signatures[0])
