@@ -500,3 +500,35 @@ def test_workers_option_starts_a_local_cluster(tmp_path, mc_file, clean_mc):
 def test_workers_and_scheduler_together_are_refused(tmp_path, mc_file):
     with pytest.raises(SweepError, match="choose one of --workers"):
         run_sweep(mc_file, tmp_path / "x", workers=2, scheduler="tcp://127.0.0.1:1", progress=False)
+
+
+def test_writing_a_part_imports_no_pandas_and_keeps_nan_and_types(tmp_path):
+    """The main process of a sweep on Dask workers writes each part as it arrives: ``pyarrow.array``
+    would import pandas there (35 MB); the arrays are built from numpy buffers instead."""
+    import math
+    import subprocess
+    import sys
+
+    import pyarrow.parquet as pq
+
+    data = {"name": "p", "base": "paper-sine", "grid": {"kinematic.k1": [1.0, 2.0, 3.0], "estimator.seed": [1, 2]}}
+    program = (
+        "import math, sys\n"
+        "from pathlib import Path\n"
+        "from nftsm.studies.sweep import plan as P, store\n"
+        f"plan = P.build_plan(P.load_sweep({data!r}))\n"
+        "rows = [{'iae_x_e': 0.5 * run, 'settle_e1': math.nan} for run in range(plan.n_runs)]\n"
+        f"store.write_part(Path({str(tmp_path)!r}), plan, (0, plan.n_runs), rows)\n"
+        "print('pandas' in sys.modules)\n"
+    )
+    out = subprocess.run([sys.executable, "-c", program], capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "False"
+    (part,) = tmp_path.glob("runs-*.parquet")
+    table = pq.read_table(part)
+    assert table.column("run").type == "int64" and table.column("run").to_pylist() == list(range(6))
+    assert table.column("estimator.seed").type == "int64" and sorted(set(table.column("estimator.seed").to_pylist())) == [1, 2]
+    assert table.column("kinematic.k1").type == "double" and sorted(set(table.column("kinematic.k1").to_pylist())) == [1.0, 2.0, 3.0]
+    assert table.column("iae_x_e").to_pylist() == [0.5 * run for run in range(6)]
+    settle = table.column("settle_e1")
+    assert settle.null_count == 0 and all(math.isnan(value) for value in settle.to_pylist())  # NaN is a value, not a null

@@ -43,16 +43,29 @@ def require_pyarrow():
     return pa, pq
 
 
+def _numeric_array(values, dtype: str):
+    """A pyarrow ``int64`` or ``float64`` array of ``values`` (NaN stays a value, as ``pyarrow.array`` keeps it).
+
+    Built from a numpy copy's buffer: ``pyarrow.array`` imports pandas on its first call (35 MB
+    in the main process of a sweep on Dask workers, which writes the parts as they arrive).
+    """
+    pa, _ = require_pyarrow()
+    data = np.array(values, dtype=dtype)
+    return pa.Array.from_buffers({"int64": pa.int64(), "float64": pa.float64()}[dtype], data.size, [None, pa.py_buffer(data)])
+
+
 def _chunk_table(plan: Plan, start: int, stop: int, rows: list[dict[str, float]]):
     pa, _ = require_pyarrow()
     if len(rows) != stop - start:
         raise SweepError(f"chunk {start}-{stop}: the task returned {len(rows)} rows for {stop - start} runs")
     arrays: dict[str, Any] = {}
     for name, values in plan.index_columns(start, stop).items():
-        arrays[name] = pa.array(values, type=pa.int64())
-    types = {"float64": pa.float64(), "int64": pa.int64(), "bool": pa.bool_(), "string": pa.string()}
+        arrays[name] = _numeric_array(values, "int64")
+    types = {"bool": pa.bool_(), "string": pa.string()}
     for column in plan.columns:
-        arrays[column.name] = pa.array(plan.values[column.name][start:stop], type=types[column.dtype])
+        values = plan.values[column.name][start:stop]
+        arrays[column.name] = (_numeric_array(values, column.dtype) if column.dtype in ("int64", "float64")
+                               else pa.array(values, type=types[column.dtype]))
     rows = [add_derived_metrics(row) for row in rows]
     metric_names: list[str] = []
     for row in rows:
@@ -62,7 +75,7 @@ def _chunk_table(plan: Plan, start: int, stop: int, rows: list[dict[str, float]]
     for key in metric_names:
         if key in arrays:
             raise SweepError(f"metric {key!r} has the name of a sweep column")
-        arrays[key] = pa.array([float(row.get(key, math.nan)) for row in rows], type=pa.float64())
+        arrays[key] = _numeric_array([float(row.get(key, math.nan)) for row in rows], "float64")
     return _with_plan_metadata(pa.table(arrays), plan)
 
 
