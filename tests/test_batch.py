@@ -58,6 +58,6 @@ def test_a_diverging_run_is_a_row_not_a_crash(scenarios):
 def test_unwrapped_is_numpys_unwrap_bit_for_bit(values, step):
     from nftsm.result import unwrapped
 
-    for angle in (np.array(values), np.cumsum(np.full(len(values), step)) - 0.0 * np.array(values)):
+    for angle in (np.array(values), np.cumsum(np.full(len(values), step))):  # any values; a smooth angle (the short path)
         expected = np.unwrap(angle)
         assert unwrapped(angle).tobytes() == expected.tobytes(), angle

@@ -66,11 +66,11 @@ from nftsm.result import write_atomic
 LANES = 64
 """Robots per chunk: a lane loop of 64 runs at the speed of 2048 (docs/performance.md, (f))."""
 
-RECORD_ROWS = 7
-"""What a record keeps of each robot for the metrics: ``x_e, y_e, theta_e, e1, e2, tau1, tau2``."""
+METRIC_RECORD = ("x_e", "y_e", "theta_e", "e1", "e2", "tau1", "tau2")
+"""What a record keeps of each robot for the metrics, in the order of :func:`~nftsm.kernel.online_metrics.run_update`."""
+RECORD_ROWS = len(METRIC_RECORD)
 
-_METRIC_RECORD = ("x_e", "y_e", "theta_e", "e1", "e2", "tau1", "tau2")
-# what the trace record of a lane holds, row L.S_<name> for each of the kernel's signals
+# what the trace record of a lane holds: row L.S_<name> is the value of each signal
 _TRACE_RECORD = {
     "t": "t", "x": "S[0, i]", "y": "S[1, i]", "theta": "theta", "x_r": "reference[0]", "y_r": "reference[1]",
     "theta_r": "reference[2]", "v_r": "reference[3]", "w_r": "reference[4]", "x_e": "x_e", "y_e": "y_e",
@@ -289,14 +289,14 @@ def _lane_body(shape: LaneShape, record: str | None) -> str:
     lines += [f"    RATE[{law_start + k}, i] = law_rate[{k}]" for k in range(shape.law_states)]
     lines.append("    EV[i] = event")
     if record == "metrics":
-        lines += [f"    REC[{k}, i] = {name}" for k, name in enumerate(_METRIC_RECORD)]
+        lines += [f"    REC[{k}, i] = {name}" for k, name in enumerate(METRIC_RECORD)]
     elif record == "trace":
         lines += [
             f"    xi1 = kinematic_lyapunov(x_e, y_e, theta_e, PT[{L.P_K2}, i])",
             "    delta1, delta2 = disturbance_acceleration(",
             f"        theta, TD[0, i], TD[1, i], TD[2, i], PT[{L.P_MASS}, i], PT[{L.P_INERTIA}, i])",
         ]
-        lines += [f"    REC[{L.SIGNALS.index(name)}, i] = {value}" for name, value in _TRACE_RECORD.items()]
+        lines += [f"    REC[{k}, i] = {_TRACE_RECORD[name]}" for k, name in enumerate(L.SIGNALS)]  # every signal, or a KeyError
     head = [
         f"law_state = stack_vector({shape.law_states})",
         f"law_rate = stack_vector({shape.law_states})",
@@ -566,12 +566,6 @@ def _written(directory: Path, file_name: str, source: str) -> Path:
     raise OSError(f"nftsm.kernel.lockstep: cannot write the generated kernel to {directory} or the temporary directory")
 
 
-def lane_loops(shape: LaneShape):
-    """The compiled ``(lanes, lanes_record)`` of a shape."""
-    module = kernel_module(shape)
-    return module.lanes, module.lanes_record
-
-
 def lockstep_kernel(shape: LaneShape):
     """The parallel kernel of a shape: :func:`run_lanes` of its generated module."""
     return kernel_module(shape).run_lanes
@@ -655,23 +649,27 @@ _NO_METRICS = np.empty((0, RUN_METRICS))
 
 _F8 = types.Array(types.float64, 1, "C")
 _LANE_TYPES = (types.float64, types.UniTuple(types.float64, 7), _F8, _F8, _F8, _F8, _F8)
-_LOOP_TYPES = {"lanes": _LANE_TYPES, "metrics_update": (types.float64, _F8, _F8), "state_check": (_F8, _F8, _F8)}
+_LOOP_TYPES = {
+    "lanes": _LANE_TYPES, "lanes_record": (*_LANE_TYPES, _F8), "lanes_trace": (*_LANE_TYPES, _F8),
+    "disturbances": (types.float64, types.Array(types.float64, 2, "C"), _F8, _F8),
+    "metrics_update": (types.float64, _F8, _F8), "state_check": (_F8, _F8, _F8),
+}
+# the lane loops compiled under :func:`compiling`; ``metrics_update`` and ``state_check``
+# vectorise at LLVM's own width (under a forced one LLVM prints a remark for a loop of
+# ``metrics_update`` it leaves scalar), so the rest of the kernel compiles them as it needs them
+_WIDE_LOOPS = ("lanes", "lanes_record", "lanes_trace", "disturbances")
 
 
-def compiled_lane_loops(shape: LaneShape):
-    """The shape's ``(lanes, lanes_record)``, compiled (or loaded from the cache) for the kernel's
-    argument types under :func:`compiling`, with ``lanes_trace`` and ``disturbances``, before the
-    rest of the kernel compiles at LLVM's own width (so the width applies to the closed-loop lane
-    loops alone: ``metrics_update`` and ``state_check`` vectorise at LLVM's width, and under a
-    forced one LLVM prints a remark for a loop of ``metrics_update`` it leaves scalar)."""
+def compiled_lane_loops(shape: LaneShape) -> None:
+    """Compile (or load from the cache) the shape's :data:`_WIDE_LOOPS` for the kernel's
+    argument types under :func:`compiling`, before the rest of the kernel compiles at LLVM's own
+    width (so the width applies to the closed-loop lane loops alone)."""
     module = kernel_module(shape)
-    loops = {module.lanes: _LANE_TYPES, module.lanes_record: (*_LANE_TYPES, _F8), module.lanes_trace: (*_LANE_TYPES, _F8),
-             module.disturbances: (types.float64, types.Array(types.float64, 2, "C"), _F8, _F8)}
+    loops = [getattr(module, name) for name in _WIDE_LOOPS]
     if not all(loop.signatures for loop in loops):
         with compiling(shape):
-            for loop, signature in loops.items():
-                loop.compile(signature)
-    return module.lanes, module.lanes_record
+            for name, loop in zip(_WIDE_LOOPS, loops):
+                loop.compile(_LOOP_TYPES[name])
 
 
 @contextlib.contextmanager
@@ -712,12 +710,12 @@ def compiling(shape: LaneShape):
 
 
 def lane_loop_ir(shape: LaneShape, name: str = "lanes") -> str:
-    """The optimised LLVM IR of one of the shape's lane loops (``lanes``, ``metrics_update`` or
-    ``state_check``), compiled for the kernel's argument types as the kernel compiles it (the
-    tests assert from it that the loop is vectorised)."""
+    """The optimised LLVM IR of one of the shape's lane loops (a name of :data:`_LOOP_TYPES`),
+    compiled for the kernel's argument types as the kernel compiles it (the tests assert from it
+    that the loop is vectorised)."""
     loop = getattr(kernel_module(shape), name)
     # a copy compiled here (a function loaded from numba's cache keeps no IR), as the kernel's is
     copy = njit(error_model="numpy", _nrt=False, pipeline_class=NoAliasCompiler)(loop.py_func)
-    with compiling(shape) if name == "lanes" else contextlib.nullcontext():
+    with compiling(shape) if name in _WIDE_LOOPS else contextlib.nullcontext():
         copy.compile(_LOOP_TYPES[name])
     return copy.inspect_llvm(copy.signatures[0])

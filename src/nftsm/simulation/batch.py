@@ -2,10 +2,13 @@
 
 Each chunk is one call of :func:`nftsm.kernel.rk4.rk4_robots` (traces, for
 :func:`simulate_batch`) or :func:`nftsm.kernel.rk4.rk4_robots_metrics` (metrics only, for
-:func:`simulate_metrics`). Both run every robot's whole trajectory in one ``prange`` iteration
-with the loop a single run calls, so a robot's result does not depend on the batch size, its
-place in the batch or the number of threads: it is bit-identical to ``simulate`` of its
-scenario, and its metrics equal :func:`~nftsm.metrics.summary_metrics` of that run.
+:func:`simulate_metrics`), which run every robot's whole trajectory in one ``prange`` iteration
+with the loop a single run calls; or, for 64 or more robots of one lane shape, of their
+lockstep forms :func:`nftsm.kernel.lockstep.rk4_lockstep` and
+:func:`~nftsm.kernel.lockstep.rk4_lockstep_metrics`, which do the same arithmetic. So a robot's
+result does not depend on the batch size, its place in the batch or the number of threads: it
+is bit-identical to ``simulate`` of its scenario, and its metrics equal
+:func:`~nftsm.metrics.summary_metrics` of that run.
 
 :func:`simulate_metrics` is the entry point of sweeps, Monte Carlo studies and tuning. It
 writes no trace: each robot's metrics are accumulated as it is integrated
@@ -74,10 +77,7 @@ def simulate_batch(scenarios: Sequence[Scenario], threads: int | None = None,
     """
     out: list = [None] * len(scenarios)
 
-    def keep(index, outcome):
-        out[index] = outcome
-
-    _simulate_each(scenarios, threads, keep, lockstep)
+    _simulate_each(scenarios, threads, out.__setitem__, lockstep)
     return out
 
 
