@@ -10,7 +10,18 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from nftsm.kernel import layout as L
-from nftsm.kernel.lockstep import LANES, lane_column, lane_loop_ir, lane_shape, lockstep_key, module_source, stack_vector
+from nftsm.kernel import lockstep
+from nftsm.kernel.lockstep import (
+    KEY_FIELDS,
+    LANES,
+    lane_column,
+    lane_loop_ir,
+    lane_shape,
+    lockstep_key,
+    lockstep_keys,
+    module_source,
+    stack_vector,
+)
 from nftsm.scenario.schema import load_scenario
 from nftsm.simulation.batch import _lockstep_groups, simulate_metrics
 
@@ -81,6 +92,55 @@ def test_robots_of_other_shapes_or_references_run_one_by_one():
     assert lockstep_key(params[-1], scenarios[-1].controller.law) is None  # sampled control
     assert lockstep_key(params[0], scenarios[0].controller.law) != lockstep_key(params[LANES], scenarios[0].controller.law)
     assert_rows_identical(simulate_metrics(scenarios), simulate_metrics(scenarios, lockstep=False))
+
+
+def test_lockstep_keys_are_the_keys_of_each_row_and_read_only_the_key_fields():
+    from nftsm.kernel.lowering import build_parameters
+
+    scenarios = monte_carlo(6) + monte_carlo(2, **{"reference.amplitude": 0.5}) + monte_carlo(2, **{"simulation.math": "fast"}) + [
+        load_scenario("paper-sine", {"simulation.duration": 0.5, "simulation.control": "sampled"}),
+        load_scenario("paper-sine", {"simulation.duration": 0.5, "reference.kind": "waypoints",
+                                     "reference.waypoints": [[0, 0], [1, 0.5], [2, 0]], "reference.speed": 1.0}),
+        load_scenario("paper-sine", {"simulation.duration": 0.5, "reference.kind": "waypoints",
+                                     "reference.waypoints": [[0, 0], [1, 0.6], [2, 0]], "reference.speed": 1.0})]
+    law = scenarios[0].controller.law
+    rows = [build_parameters(s) for s in scenarios]
+    same_size = [row for row in rows if row.size == rows[0].size]
+    splines = [row for row in rows if row.size == rows[-1].size and row.size != rows[0].size]
+    for params in (np.array(same_size), np.array(splines)):
+        assert lockstep_keys(params, law) == [lockstep_key(row, law) for row in params]
+    assert len({repr(key) for key in lockstep_keys(np.array(splines), law)}) == 2  # the spline blocks differ
+    # a change of any other field of the parameters leaves the key as it was
+    row = same_size[0]
+    spline = range(int(row[L.P_SPLINE_OFFSET]), int(row[L.P_LAW_OFFSET]))
+    for index in range(L.P_FIXED):
+        if index in KEY_FIELDS or index in spline:
+            continue
+        changed = row.copy()
+        changed[index] += 1.0
+        assert lockstep_key(changed, law) == lockstep_key(row, law), index
+
+
+@pytest.mark.parametrize("math_mode", ["libm", "fast"])
+def test_a_short_group_runs_in_lockstep_once_its_kernel_ran_here(monkeypatch, math_mode):
+    from nftsm.kernel.lowering import build_parameters
+
+    monkeypatch.setattr(lockstep, "_LOADED", set())
+    scenarios = monte_carlo(LANES // 4, seed=8, **{"simulation.math": math_mode})
+    law = scenarios[0].controller.law
+    params = np.array([build_parameters(s) for s in scenarios])
+    assert [shape for shape, _ in _lockstep_groups(params, law, True)] == [None]  # its kernel has not run here
+    simulate_metrics(monte_carlo(LANES, seed=9, **{"simulation.math": math_mode}))
+    groups = _lockstep_groups(params, law, True)
+    assert [shape is not None for shape, _ in groups] == [True]
+    assert_rows_identical(simulate_metrics(scenarios), simulate_metrics(scenarios, lockstep=False))
+    # fewer than LANES // 4 run one by one, unless the one-by-one kernel would compile the law's fast twin first
+    few = params[:3]
+    monkeypatch.delitem(law._pointer, math_mode, raising=False)
+    expected = [math_mode == "fast"]
+    assert [shape is not None for shape, _ in _lockstep_groups(few, law, True)] == expected
+    law.function_pointer(math_mode)
+    assert [shape is not None for shape, _ in _lockstep_groups(few, law, True)] == [False]
 
 
 def test_the_fast_lane_loop_is_vectorised_and_calls_nothing_but_intrinsics():

@@ -385,9 +385,9 @@ def test_ctrl_c_keeps_finished_chunks_and_resume_completes(tmp_path, mc_file, cl
     task = functools.partial(_interrupt_on_third_chunk, counter=[])
     with pytest.raises(SweepInterrupted, match=r"interrupted: 10 of 24 runs are finished .*--resume"):
         run_sweep(mc_file, out, chunk_size=5, progress=False, _task=task)
-    assert sorted(p.name for p in (out / "parts").iterdir()) == ["runs-0000000-0000005.parquet", "runs-0000005-0000010.parquet"]
+    assert sorted(p.name for p in (out / "parts").iterdir()) == ["runs-0000000-0000005.npz", "runs-0000005-0000010.npz"]
     assert not (out / "runs.parquet").exists()
-    (out / "parts" / ".runs-0000010-0000015.parquet.abc.tmp").write_bytes(b"partial")  # a write cut short
+    (out / "parts" / ".runs-0000010-0000015.npz.abc.tmp").write_bytes(b"partial")  # a write cut short
     outcome = run_sweep(mc_file, out, chunk_size=5, resume=True, progress=False, figures=False)
     assert outcome.n_ran == 14
     assert not any(p.name.endswith(".tmp") for p in (out / "parts").iterdir())
@@ -403,14 +403,14 @@ def test_resume_after_the_process_is_killed_loses_and_repeats_nothing(tmp_path):
     deadline = time.monotonic() + 60
     parts = out / "parts"
     while time.monotonic() < deadline and process.poll() is None:
-        if parts.is_dir() and len([p for p in parts.iterdir() if p.suffix == ".parquet"]) >= 3:
+        if parts.is_dir() and len([p for p in parts.iterdir() if p.suffix == ".npz"]) >= 3:
             break
         time.sleep(0.005)
     assert process.poll() is None, "the sweep finished before it could be killed: make it longer"
     process.send_signal(signal.SIGKILL)
     process.wait(timeout=30)
     assert not (out / "runs.parquet").exists()
-    survivors = {p.name: (p.stat().st_ino, p.stat().st_mtime_ns) for p in parts.iterdir() if p.suffix == ".parquet"}
+    survivors = {p.name: (p.stat().st_ino, p.stat().st_mtime_ns) for p in parts.iterdir() if p.suffix == ".npz"}
     done = sum(int(stop) - int(start) for start, stop in (re.match(r"runs-(\d+)-(\d+)", n).groups() for n in survivors))
     assert 30 <= done < 240
     result = CliRunner().invoke(main, ["sweep", str(sweep_file), "--out", str(out), "--resume", "--chunk-size", "10", "--quiet", "--no-figures"])
@@ -502,33 +502,68 @@ def test_workers_and_scheduler_together_are_refused(tmp_path, mc_file):
         run_sweep(mc_file, tmp_path / "x", workers=2, scheduler="tcp://127.0.0.1:1", progress=False)
 
 
-def test_writing_a_part_imports_no_pandas_and_keeps_nan_and_types(tmp_path):
-    """The main process of a sweep on Dask workers writes each part as it arrives: ``pyarrow.array``
-    would import pandas there (35 MB); the arrays are built from numpy buffers instead."""
+def test_writing_a_part_imports_no_pyarrow_and_the_merge_keeps_nan_and_types(tmp_path):
+    """The main process of a sweep on Dask workers writes each part as it arrives: a numpy
+    archive, so pyarrow (about 30 MB there) is imported by the merge only."""
     import math
     import subprocess
     import sys
 
-    import pyarrow.parquet as pq
+    from nftsm.studies.sweep import plan as P
+    from nftsm.studies.sweep import store
 
-    data = {"name": "p", "base": "paper-sine", "grid": {"kinematic.k1": [1.0, 2.0, 3.0], "estimator.seed": [1, 2]}}
+    data = {"name": "p", "base": "paper-sine", "grid": {"kinematic.k1": [1.0, 2.0, 3.0], "estimator.seed": [1, 2],
+                                                        "controller.kind": ["nftsm", "smc"]}}
     program = (
         "import math, sys\n"
         "from pathlib import Path\n"
         "from nftsm.studies.sweep import plan as P, store\n"
         f"plan = P.build_plan(P.load_sweep({data!r}))\n"
         "rows = [{'iae_x_e': 0.5 * run, 'settle_e1': math.nan} for run in range(plan.n_runs)]\n"
-        f"store.write_part(Path({str(tmp_path)!r}), plan, (0, plan.n_runs), rows)\n"
-        "print('pandas' in sys.modules)\n"
+        f"store.write_part(Path({str(tmp_path)!r}) / 'parts', plan, (0, plan.n_runs), rows)\n"
+        "print(sorted(name for name in ('pyarrow', 'pandas') if name in sys.modules))\n"
     )
+    (tmp_path / "parts").mkdir()
     out = subprocess.run([sys.executable, "-c", program], capture_output=True, text=True)
     assert out.returncode == 0, out.stderr
-    assert out.stdout.strip() == "False"
-    (part,) = tmp_path.glob("runs-*.parquet")
-    table = pq.read_table(part)
-    assert table.column("run").type == "int64" and table.column("run").to_pylist() == list(range(6))
+    assert out.stdout.strip() == "[]"
+    (part,) = (tmp_path / "parts").glob("runs-*.npz")
+    plan = P.build_plan(P.load_sweep(data))
+    with np.load(part, allow_pickle=False) as archive:
+        assert archive["kinematic.k1"].dtype == np.float64 and archive["run"].dtype == np.int64
+    table = store.merge_parts(tmp_path, plan, plan.n_runs)
+    assert table.schema.metadata[b"nftsm.plan_hash"].decode() == plan.plan_hash
+    assert table.column("run").type == "int64" and table.column("run").to_pylist() == list(range(12))
     assert table.column("estimator.seed").type == "int64" and sorted(set(table.column("estimator.seed").to_pylist())) == [1, 2]
     assert table.column("kinematic.k1").type == "double" and sorted(set(table.column("kinematic.k1").to_pylist())) == [1.0, 2.0, 3.0]
-    assert table.column("iae_x_e").to_pylist() == [0.5 * run for run in range(6)]
+    assert table.column("controller.kind").type == "string"
+    assert table.column("controller.kind").to_pylist() == plan.values["controller.kind"]
+    assert table.column("iae_x_e").to_pylist() == [0.5 * run for run in range(12)]
     settle = table.column("settle_e1")
     assert settle.null_count == 0 and all(math.isnan(value) for value in settle.to_pylist())  # NaN is a value, not a null
+
+
+def test_a_sweep_with_parquet_parts_of_an_earlier_version_resumes(tmp_path, mc_file, clean_mc):
+    """Earlier versions wrote each part as Parquet, the plan hash in the schema's metadata."""
+    import pyarrow as pa
+
+    out = tmp_path / "old"
+    task = functools.partial(_interrupt_on_third_chunk, counter=[])
+    with pytest.raises(SweepInterrupted):
+        run_sweep(mc_file, out, chunk_size=5, progress=False, _task=task)
+    plan_hash = json.loads((out / "plan.json").read_text())["plan_hash"]
+    for part in sorted((out / "parts").glob("*.npz")):
+        with np.load(part, allow_pickle=False) as archive:
+            columns = {name: archive[name].tolist() for name in archive.files if not name.startswith("__")}
+        table = pa.table(columns).replace_schema_metadata({"nftsm.plan_hash": plan_hash})
+        pq.write_table(table, part.with_suffix(".parquet"))
+        part.unlink()
+    outcome = run_sweep(mc_file, out, chunk_size=5, resume=True, progress=False, figures=False)
+    assert outcome.n_ran == 14
+    assert_same_table(read_runs(out), clean_mc[1])
+    # a part of the other plan, in either format, is refused
+    (out / "parts" / "runs-0000000-0000005.parquet").rename(out / "parts" / "keep")
+    pq.write_table(pa.table({"run": list(range(5))}).replace_schema_metadata({"nftsm.plan_hash": "f" * 64}),
+                   out / "parts" / "runs-0000000-0000005.parquet")
+    with pytest.raises(SweepError, match="belongs to another plan"):
+        run_sweep(mc_file, out, chunk_size=5, resume=True, progress=False, figures=False)

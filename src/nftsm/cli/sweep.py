@@ -32,7 +32,7 @@ def sweep(sweep_file, out, limit, chunk_size, resume, overwrite, workers, schedu
     """Run the sweep SWEEP (a shipped name or a sweep TOML file) into --out.
 
     Writes runs.parquet (one row per run: its index, the values varied and every metric),
-    summary.md, figures/ and, while running, parts/ (one Parquet file per finished chunk) and
+    summary.md, figures/ and, while running, parts/ (one numpy archive per finished chunk) and
     plan.json, so an interrupted sweep continues with --resume.
     """
     from nftsm.errors import NftsmError, SweepInterrupted

@@ -178,6 +178,10 @@ class Law:
                 self._pointer[math] = python_law_pointer(self.speed_loop)
         return self._pointer[math]
 
+    def pointer_compiled(self, math: str = "libm") -> bool:
+        """Whether :meth:`function_pointer` of ``math`` has been made in this process."""
+        return math in self._pointer
+
     def kernel_function(self, math: str = "libm"):
         """The compiled speed-loop function the kernel runs under ``simulation.math = math``:
         ``speed_loop`` itself, or its :func:`~nftsm.kernel.mathmode.fast_twin` under ``"fast"``."""

@@ -223,6 +223,28 @@ _REFERENCE_FIELDS = [L.P_REF_KIND, L.P_REF_SPEED, L.P_REF_ANGULAR_SPEED, L.P_REF
                      L.P_REF_HEADING, L.P_REF_SIZE, L.P_SPLINE_OFFSET, L.P_SPLINE_SEGMENTS]
 
 
+#: The fixed fields :func:`lockstep_key` reads (with the spline block between ``P_SPLINE_OFFSET``
+#: and ``P_LAW_OFFSET``): rows equal in them have equal keys (a test changes every other field).
+KEY_FIELDS = sorted({L.P_EST_KIND, L.P_EST_INPUTS, L.P_EST_INPUT_0, L.P_PLANT_KIND, L.P_CONTROL_SAMPLED,
+                     L.P_IDEAL_VELOCITY, L.P_OBSERVER_GAIN, L.P_LAW_SETTINGS, L.P_LAW_STATES, L.P_LAW_OFFSET,
+                     L.P_NODES, L.P_KERNEL, L.P_CENTRES_OFFSET, L.P_MATH, L.P_DIST_MASK, L.P_DT, *_REFERENCE_FIELDS})
+
+
+def lockstep_keys(params: np.ndarray, law) -> list[tuple | None]:
+    """:func:`lockstep_key` of each row of the 2-D ``params`` (one law), computed once per
+    distinct row of :data:`KEY_FIELDS` and spline block."""
+    fixed = np.ascontiguousarray(params[:, KEY_FIELDS])
+    bounds = params[:, [L.P_SPLINE_OFFSET, L.P_LAW_OFFSET]].astype(np.int64).tolist()
+    memo: dict = {}
+    keys = []
+    for row, blob, (start, stop) in zip(params, fixed, bounds):
+        identity = blob.tobytes() + row[start:stop].tobytes()
+        if identity not in memo:
+            memo[identity] = lockstep_key(row, law)
+        keys.append(memo[identity])
+    return keys
+
+
 def lockstep_key(params: np.ndarray, law) -> tuple | None:
     """Robots with equal keys can share a chunk: the :class:`LaneShape`, the time step, the state
     bound and the reference (its parameters and spline block, bit for bit). None: not lockstep."""
@@ -627,6 +649,7 @@ def rk4_lockstep_metrics(shape: LaneShape, params, states0, n_steps, settings, m
     compiled_lane_loops(shape)
     lockstep_kernel(shape)(params, states0, n_steps, settings, metrics_out, _NO_TRACE, _NO_TRACE, statuses, final_steps,
                            final_states)
+    _LOADED.add(shape)
 
 
 def rk4_lockstep(shape: LaneShape, params, states0, n_steps, traces, weight_traces, statuses, final_steps,
@@ -640,6 +663,16 @@ def rk4_lockstep(shape: LaneShape, params, states0, n_steps, traces, weight_trac
     compiled_lane_loops(shape)
     lockstep_kernel(shape)(params, states0, n_steps, _NO_SETTINGS, _NO_METRICS, traces, weight_traces, statuses,
                            final_steps, final_states)
+    _LOADED.add(shape)
+
+
+_LOADED: set = set()
+
+
+def kernel_loaded(shape: LaneShape) -> bool:
+    """Whether this process has run the shape's kernel already (so another call neither compiles
+    nor loads it)."""
+    return shape in _LOADED
 
 
 _NO_TRACE = np.empty((0, 0, 0))

@@ -27,7 +27,7 @@ import numpy as np
 from nftsm.budget import check_memory
 from nftsm.errors import SimulationDiverged
 from nftsm.kernel import layout as L
-from nftsm.kernel.lockstep import LANES, lockstep_key, rk4_lockstep, rk4_lockstep_metrics
+from nftsm.kernel.lockstep import LANES, kernel_loaded, lockstep_keys, rk4_lockstep, rk4_lockstep_metrics
 from nftsm.kernel.lowering import build_parameters, initial_state
 from nftsm.kernel.online_metrics import RUN_METRIC_NAMES, RUN_METRICS
 from nftsm.kernel.rk4 import STATUS_OK, rk4_robots, rk4_robots_metrics
@@ -157,13 +157,21 @@ def _fits_memory(scenario: Scenario, runs: int) -> bool:
 
 
 def _chunk_inputs(chunk, p_len: int, n_len: int):
-    """The stacked parameters and initial states of a chunk, and its law's function pointer."""
+    """The stacked parameters and initial states of a chunk."""
     params = np.empty((len(chunk), p_len))
     states0 = np.empty((len(chunk), n_len))
     for row, (_, _, scenario, lowered) in enumerate(chunk):
         params[row] = lowered
         states0[row] = initial_state(scenario, params[row])
-    return params, states0, chunk[0][2].controller.law.function_pointer(chunk[0][2].simulation.math)  # one law and maths mode per batch key
+    return params, states0
+
+
+def _law_pointer(chunk):
+    """The function pointer of the chunk's law (one law and maths mode per batch key), for the
+    one-by-one kernels. Only they take it: under fast maths it is compiled in each process
+    (:meth:`~nftsm.control.registry.Law.function_pointer`), which a lockstep chunk never pays."""
+    scenario = chunk[0][2]
+    return scenario.controller.law.function_pointer(scenario.simulation.math)
 
 
 def _divergence(status: int, step: int, state: np.ndarray, scenario: Scenario) -> SimulationDiverged:
@@ -184,12 +192,12 @@ def _run_chunk(chunk, p_len, n_len, n_steps, buffers, consume, shape=None):
     """The chunk's robots with traces: in lockstep for a ``shape`` (:func:`~nftsm.kernel.lockstep.rk4_lockstep`),
     else one by one (:func:`~nftsm.kernel.rk4.rk4_robots`); ``consume`` of each one's outcome."""
     count = len(chunk)
-    params, states0, law = _chunk_inputs(chunk, p_len, n_len)
+    params, states0 = _chunk_inputs(chunk, p_len, n_len)
     traces = buffers[0][:count]
     weights = buffers[1][:count]
     statuses, final_steps, final_states = _chunk_outputs(count, n_len)
     if shape is None:
-        rk4_robots(law, params, states0, n_steps, traces, weights, statuses, final_steps, final_states)
+        rk4_robots(_law_pointer(chunk), params, states0, n_steps, traces, weights, statuses, final_steps, final_states)
     else:
         rk4_lockstep(shape, params, states0, n_steps, traces, weights, statuses, final_steps, final_states)
     for row, (_, index, scenario, _) in enumerate(chunk):
@@ -258,16 +266,16 @@ def _diverged_row(time: float) -> dict[str, float]:
 def _lockstep_groups(params: np.ndarray, law, lockstep: bool) -> list[tuple]:
     """The chunk's rows as ``[(shape, row indices)]``: robots that share a
     :func:`~nftsm.kernel.lockstep.lockstep_key` run in lockstep (``shape``, a
-    :class:`~nftsm.kernel.lockstep.LaneShape`) when there are at least
-    :data:`~nftsm.kernel.lockstep.LANES` of them; the others one by one (``shape`` None)."""
-    keys = [lockstep_key(row, law) if lockstep else None for row in params]
+    :class:`~nftsm.kernel.lockstep.LaneShape`) when there are enough of them
+    (:func:`_worth_lockstep`); the others one by one (``shape`` None)."""
+    keys = lockstep_keys(params, law) if lockstep else [None] * len(params)
     groups: dict = {}
     for row, key in enumerate(keys):
         groups.setdefault(key, []).append(row)
     scalar = groups.pop(None, [])
     out = []
     for key, members in groups.items():
-        if len(members) >= LANES:
+        if _worth_lockstep(key[0], len(members), law):
             out.append((key[0], np.array(members)))
         else:
             scalar += members
@@ -276,12 +284,29 @@ def _lockstep_groups(params: np.ndarray, law, lockstep: bool) -> list[tuple]:
     return out
 
 
+def _worth_lockstep(shape, count: int, law) -> bool:
+    """Whether ``count`` robots of a lockstep ``shape`` run in lockstep rather than one by one.
+
+    At least :data:`~nftsm.kernel.lockstep.LANES` do. Fewer (a chunk's padded lanes then repeat
+    a robot) do when this process has run the shape's kernel, so nothing compiles: from
+    ``LANES // 4`` robots, where a padded chunk costs about what they cost one by one
+    (docs/performance.md), and at any count under fast maths while the law's fast twin, which
+    the one-by-one kernel would compile first (seconds), is not compiled yet. A sweep's
+    last, short chunk takes the kernel its other chunks loaded.
+    """
+    if count >= LANES:
+        return True
+    if not kernel_loaded(shape):
+        return False
+    return count >= LANES // 4 or (shape.fast and not law.pointer_compiled("fast"))
+
+
 def _run_metrics_chunk(chunk, p_len, n_len, n_steps, tolerances, rows, lockstep=True):
     """The chunk's robots in lockstep (:func:`~nftsm.kernel.lockstep.rk4_lockstep_metrics`) where
     they can, else :func:`~nftsm.kernel.rk4.rk4_robots_metrics`; writes each robot's row into ``rows``."""
     count = len(chunk)
     pose_tolerance, speed_tolerance, chattering_grid = tolerances
-    params, states0, law = _chunk_inputs(chunk, p_len, n_len)
+    params, states0 = _chunk_inputs(chunk, p_len, n_len)
     dts = params[:, L.P_DT].tolist()
     # the kernel's times are step * dt: samples 0 .. n_steps * dt, known before the run
     settings = np.array([run_settings(dt, 0.0, n_steps * dt, pose_tolerance, speed_tolerance, chattering_grid, n_steps + 1)
@@ -292,7 +317,7 @@ def _run_metrics_chunk(chunk, p_len, n_len, n_steps, tolerances, rows, lockstep=
     for shape, members in _lockstep_groups(params, chunk[0][2].controller.law, lockstep):
         selected = [array[members] for array in (params, states0, settings)] + [array[members] for array in outputs]
         if shape is None:
-            rk4_robots_metrics(law, *selected[:2], n_steps, *selected[2:])
+            rk4_robots_metrics(_law_pointer(chunk), *selected[:2], n_steps, *selected[2:])
         else:
             rk4_lockstep_metrics(shape, *selected[:2], n_steps, *selected[2:])
         for array, result in zip(outputs, selected[3:]):

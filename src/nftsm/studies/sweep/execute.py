@@ -18,14 +18,14 @@ import numpy as np
 from nftsm.errors import BudgetError, SweepError, SweepInterrupted
 from nftsm.folders import FolderLock, remove_leftovers
 from nftsm.result import write_atomic
-from nftsm.scenario.schema import Scenario, ScenarioError
+from nftsm.scenario.schema import ScenarioError
 from nftsm.studies.sweep.chunks import METRIC_ALIASES, add_derived_metrics, plan_chunks, resolve_metric, run_chunk
-from nftsm.studies.sweep.plan import INDEX_COLUMNS, Plan, Sweep, build_plan, canonical_json, load_sweep
+from nftsm.studies.sweep.plan import INDEX_COLUMNS, Plan, Sweep, build_plan, load_sweep
 from nftsm.studies.sweep.store import (
     LOCK_NAME,
+    check_pyarrow,
     merge_parts,
     prepare_folder,
-    require_pyarrow,
     scan_parts,
     write_parquet,
     write_part,
@@ -92,7 +92,9 @@ def _execute_dask(jobs, task, on_done, *, workers: int | None, scheduler: str | 
             )
             futures[future] = chunk
         for future in distributed.as_completed(futures):
-            on_done(futures[future], future.result())
+            # forgotten once written: a held future keeps its rows in the worker's memory
+            on_done(futures.pop(future), future.result())
+            future.release()
     finally:
         client.close()
         if cluster is not None:
@@ -205,11 +207,11 @@ def run_sweep(
         _require_distributed()
     if limit is not None and limit < 1:
         raise SweepError(f"limit must be >= 1; got {limit}")
-    require_pyarrow()
+    check_pyarrow()  # the merge writes Parquet; not imported until then (parts are numpy archives)
     summary_spec = sweep.spec.summary
     if objective is not None:
         summary_spec = summary_spec.model_copy(update={"objective": objective})
-    _check_metric_names(sweep.base, [summary_spec.objective, *summary_spec.metrics])
+    _check_metric_names([summary_spec.objective, *summary_spec.metrics])
     plan = build_plan(sweep)
     n_target = plan.n_runs if limit is None else min(limit, plan.n_runs)
     _validate_runs(plan, n_target)
@@ -294,14 +296,9 @@ def _validate_runs(plan: Plan, n_target: int) -> None:
         )
 
 
-_METRIC_NAMES: dict[str, list[str]] = {}
-
-
-def _check_metric_names(base: Scenario, names: Sequence[str]) -> None:
+def _check_metric_names(names: Sequence[str]) -> None:
     """Fail early on an objective or summary metric that no run will have."""
-    known = _metric_names(base)
-    if not known:
-        return
+    known = metric_columns()
     unknown = [n for n in names if resolve_metric(n) not in known]
     if unknown:
         raise SweepError(
@@ -310,17 +307,10 @@ def _check_metric_names(base: Scenario, names: Sequence[str]) -> None:
         )
 
 
-def _metric_names(base: Scenario) -> list[str]:
-    """Metric names of a run of ``base``, from a 20-sample run (cached)."""
-    step = base.simulation.sample_time
-    probe = base.with_overrides({"simulation.duration": 20 * step, "simulation.method": "rk4"})
-    key = canonical_json(probe.to_dict())
-    if key not in _METRIC_NAMES:
-        try:
-            row = run_chunk(probe.to_dict(), [{}])[0]
-        except Exception:  # the probe is only a courtesy; the real runs report their own errors
-            return []
-        if row.get("diverged", 0.0):
-            return []
-        _METRIC_NAMES[key] = list(add_derived_metrics(row)) + list(INDEX_COLUMNS)
-    return _METRIC_NAMES[key]
+def metric_columns() -> list[str]:
+    """The metric columns of every run's row: :data:`~nftsm.simulation.batch.METRIC_KEYS`, the
+    derived metrics and the index columns. Known without simulating: the sweep's main process
+    compiles and loads no kernel (with ``--workers`` it runs none)."""
+    from nftsm.simulation.batch import METRIC_KEYS
+
+    return list(add_derived_metrics(dict.fromkeys(METRIC_KEYS, 0.0))) + list(INDEX_COLUMNS)

@@ -3,9 +3,16 @@
 Output folder
 -------------
 ``plan.json`` (the resolved plan and its hash), ``sweep.toml`` (the sweep as given),
-``parts/runs-START-STOP.parquet`` (one per finished chunk, written atomically), ``runs.parquet``
+``parts/runs-START-STOP.npz`` (one per finished chunk, written atomically), ``runs.parquet``
 (all requested runs, merged atomically), ``summary.md`` and ``figures/*.png``. An interrupted
 sweep resumes with ``resume=True``: finished chunks are kept and not redone.
+
+A part is a numpy ``.npz`` archive: one array per column, in the table's order, and the plan's
+hash and the sweep's name. The process that writes the parts as the chunks finish (with
+``--workers``, the main process, beside the Dask scheduler) then needs no pyarrow, which
+holds about 30 MB there; Parquet is written once, by the merge. Parts in Parquet
+(``runs-START-STOP.parquet``, as earlier versions of nftsm wrote them) are read as well, so
+such a sweep resumes.
 """
 
 from __future__ import annotations
@@ -17,7 +24,6 @@ import math
 import re
 import shutil
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
@@ -26,7 +32,9 @@ from nftsm.result import write_atomic
 from nftsm.studies.sweep.chunks import add_derived_metrics
 from nftsm.studies.sweep.plan import FORMAT_VERSION, Plan
 
-_PART_PATTERN = re.compile(r"^runs-(\d+)-(\d+)\.parquet$")
+_PART_PATTERN = re.compile(r"^runs-(\d+)-(\d+)\.(npz|parquet)$")
+_PLAN_HASH = "__nftsm.plan_hash__"  # entries of a part archive beside its columns
+_SWEEP_NAME = "__nftsm.studies.sweep__"
 _ARTEFACTS = ("plan.json", "sweep.toml", "runs.parquet", "summary.md")
 _ARTEFACT_DIRS = ("parts", "figures")
 LOCK_NAME = ".nftsm.lock"
@@ -39,33 +47,41 @@ def require_pyarrow():
         import pyarrow as pa
         import pyarrow.parquet as pq
     except ImportError:  # pragma: no cover - depends on the environment
-        raise SweepError("sweeps write Parquet and need pyarrow: pip install 'nftsm[sweep]'") from None
+        raise SweepError(PYARROW_MISSING) from None
     return pa, pq
+
+
+PYARROW_MISSING = "sweeps write Parquet and need pyarrow: pip install 'nftsm[sweep]'"
+
+
+def check_pyarrow() -> None:
+    """SweepError (:data:`PYARROW_MISSING`) unless pyarrow can be imported; it is not imported here."""
+    import importlib.util
+
+    if importlib.util.find_spec("pyarrow") is None:  # pragma: no cover - depends on the environment
+        raise SweepError(PYARROW_MISSING)
 
 
 def _numeric_array(values, dtype: str):
     """A pyarrow ``int64`` or ``float64`` array of ``values`` (NaN stays a value, as ``pyarrow.array`` keeps it).
 
-    Built from a numpy copy's buffer: ``pyarrow.array`` imports pandas on its first call (35 MB
-    in the main process of a sweep on Dask workers, which writes the parts as they arrive).
+    Built from a numpy copy's buffer: ``pyarrow.array`` imports pandas on its first call.
     """
     pa, _ = require_pyarrow()
     data = np.array(values, dtype=dtype)
     return pa.Array.from_buffers({"int64": pa.int64(), "float64": pa.float64()}[dtype], data.size, [None, pa.py_buffer(data)])
 
 
-def _chunk_table(plan: Plan, start: int, stop: int, rows: list[dict[str, float]]):
-    pa, _ = require_pyarrow()
+def _chunk_columns(plan: Plan, start: int, stop: int, rows: list[dict[str, float]]) -> dict[str, np.ndarray]:
+    """The chunk's table as numpy columns, in order: the index, the sweep's columns, the metrics."""
     if len(rows) != stop - start:
         raise SweepError(f"chunk {start}-{stop}: the task returned {len(rows)} rows for {stop - start} runs")
-    arrays: dict[str, Any] = {}
+    columns: dict[str, np.ndarray] = {}
     for name, values in plan.index_columns(start, stop).items():
-        arrays[name] = _numeric_array(values, "int64")
-    types = {"bool": pa.bool_(), "string": pa.string()}
+        columns[name] = np.array(values, dtype="int64")
     for column in plan.columns:
         values = plan.values[column.name][start:stop]
-        arrays[column.name] = (_numeric_array(values, column.dtype) if column.dtype in ("int64", "float64")
-                               else pa.array(values, type=types[column.dtype]))
+        columns[column.name] = np.array(values, dtype=str if column.dtype == "string" else column.dtype)
     rows = [add_derived_metrics(row) for row in rows]
     metric_names: list[str] = []
     for row in rows:
@@ -73,9 +89,21 @@ def _chunk_table(plan: Plan, start: int, stop: int, rows: list[dict[str, float]]
             if key not in metric_names:
                 metric_names.append(key)
     for key in metric_names:
-        if key in arrays:
+        if key in columns:
             raise SweepError(f"metric {key!r} has the name of a sweep column")
-        arrays[key] = _numeric_array([float(row.get(key, math.nan)) for row in rows], "float64")
+        columns[key] = np.array([float(row.get(key, math.nan)) for row in rows], dtype="float64")
+    return columns
+
+
+def _table(columns: dict[str, np.ndarray], plan: Plan):
+    """The pyarrow table of numpy ``columns`` (int64, float64, bool or unicode), with the plan's metadata."""
+    pa, _ = require_pyarrow()
+    arrays = {}
+    for name, values in columns.items():
+        if values.dtype.kind in "if":
+            arrays[name] = _numeric_array(values, "int64" if values.dtype.kind == "i" else "float64")
+        else:
+            arrays[name] = pa.array(values.tolist(), type=pa.bool_() if values.dtype.kind == "b" else pa.string())
     return _with_plan_metadata(pa.table(arrays), plan)
 
 
@@ -97,7 +125,7 @@ def write_parquet(path: Path, table) -> None:
 
 
 def write_part(parts: Path, plan: Plan, chunk: tuple[int, int], rows: list[dict[str, float]]) -> None:
-    """Write the metric rows of runs ``chunk[0] .. chunk[1]-1`` as a part file in ``parts``.
+    """Write the metric rows of runs ``chunk[0] .. chunk[1]-1`` as a part file in ``parts``, atomically.
 
     Parameters
     ----------
@@ -114,11 +142,36 @@ def write_part(parts: Path, plan: Plan, chunk: tuple[int, int], rows: list[dict[
     SweepError
         If there is not one row per run, or a metric has the name of a sweep column.
     """
-    write_parquet(parts / _part_name(*chunk), _chunk_table(plan, chunk[0], chunk[1], rows))
+    columns = _chunk_columns(plan, chunk[0], chunk[1], rows)
+    buffer = io.BytesIO()
+    np.savez(buffer, **columns, **{_PLAN_HASH: np.array(plan.plan_hash), _SWEEP_NAME: np.array(plan.sweep.spec.name)})
+    write_atomic(parts / _part_name(*chunk), buffer.getvalue())
 
 
 def _part_name(start: int, stop: int) -> str:
-    return f"runs-{start:07d}-{stop:07d}.parquet"
+    return f"runs-{start:07d}-{stop:07d}.npz"
+
+
+def _read_part(path: Path, column: str | None = None) -> tuple[str, dict[str, np.ndarray]]:
+    """A part's plan hash and its columns (only ``column`` if given) as numpy arrays."""
+    if path.suffix == ".parquet":  # a part of an earlier version of nftsm
+        _, pq = require_pyarrow()
+        table = pq.read_table(path, columns=None if column is None else [column])
+        plan_hash = (table.schema.metadata or {}).get(b"nftsm.plan_hash", b"").decode()
+        return plan_hash, {name: _column_values(table.column(name)) for name in table.column_names}
+    with np.load(path, allow_pickle=False) as archive:
+        names = [name for name in archive.files if name not in (_PLAN_HASH, _SWEEP_NAME)]
+        plan_hash = str(archive[_PLAN_HASH]) if _PLAN_HASH in archive.files else ""
+        return plan_hash, {name: archive[name] for name in names if column is None or name == column}
+
+
+def _column_values(column) -> np.ndarray:
+    """A pyarrow column as numpy (bool and string columns as arrays of bool and str)."""
+    import pyarrow as pa
+
+    if pa.types.is_string(column.type):
+        return np.array(column.to_pylist(), dtype=str)
+    return np.asarray(column.to_numpy(zero_copy_only=False))
 
 
 def scan_parts(parts: Path, plan_hash: str) -> dict[tuple[int, int], Path]:
@@ -132,7 +185,6 @@ def scan_parts(parts: Path, plan_hash: str) -> dict[tuple[int, int], Path]:
     SweepError
         If a part file belongs to another plan, holds other runs than its name says, or overlaps another.
     """
-    _, pq = require_pyarrow()
     found: dict[tuple[int, int], Path] = {}
     if not parts.is_dir():
         return found
@@ -145,24 +197,25 @@ def scan_parts(parts: Path, plan_hash: str) -> dict[tuple[int, int], Path]:
             continue
         start, stop = int(match.group(1)), int(match.group(2))
         try:
-            schema = pq.read_schema(path)
-            runs = pq.read_table(path, columns=["run"]).column("run").to_numpy()
+            stored, columns = _read_part(path, "run")
+            runs = columns["run"]
         except Exception as error:  # a damaged file is not a finished chunk
             path.rename(path.with_suffix(".damaged"))
             import warnings
 
             warnings.warn(f"{path.name} is unreadable ({error}); renamed to .damaged, its runs will be redone", stacklevel=2)
             continue
-        stored = (schema.metadata or {}).get(b"nftsm.plan_hash", b"").decode()
         if stored != plan_hash:
             raise SweepError(f"{path} belongs to another plan ({stored[:12] or 'none'}, this plan {plan_hash[:12]})")
         if not np.array_equal(runs, np.arange(start, stop)):
             raise SweepError(f"{path}: its runs are not {start}..{stop - 1}; remove it and resume")
+        if (start, stop) in found:
+            raise SweepError(f"{found[(start, stop)].name} and {path.name} hold the same runs; remove one and resume")
         found[(start, stop)] = path
     ranges = sorted(found)
     for (a0, a1), (b0, b1) in zip(ranges, ranges[1:]):
         if b0 < a1:
-            raise SweepError(f"part files overlap: {_part_name(a0, a1)} and {_part_name(b0, b1)}")
+            raise SweepError(f"part files overlap: {found[(a0, a1)].name} and {found[(b0, b1)].name}")
     return found
 
 
@@ -252,16 +305,16 @@ def merge_parts(out: str | Path, plan: Plan, n_target: int):
     SweepError
         If a run is missing or repeated.
     """
-    pa, pq = require_pyarrow()
+    pa, _ = require_pyarrow()
     parts = scan_parts(Path(out) / "parts", plan.plan_hash)
     tables = []
     for (start, stop), path in sorted(parts.items()):
         if start >= n_target:
             continue
-        table = pq.read_table(path)
+        columns = _read_part(path)[1]
         if stop > n_target:
-            table = table.slice(0, n_target - start)
-        tables.append(table)
+            columns = {name: values[:n_target - start] for name, values in columns.items()}
+        tables.append(_table(columns, plan))
     if not tables:
         raise SweepError(f"no finished runs in {out}/parts")
     names: list[str] = []
@@ -271,7 +324,7 @@ def merge_parts(out: str | Path, plan: Plan, n_target: int):
     for table in tables:
         for name in names:
             if name not in table.column_names:
-                table = table.append_column(name, pa.array(np.full(table.num_rows, np.nan), type=pa.float64()))
+                table = table.append_column(name, _numeric_array(np.full(table.num_rows, np.nan), "float64"))
         filled.append(table.select(names))
     merged = pa.concat_tables(filled).sort_by("run")
     runs = merged.column("run").to_numpy()
