@@ -23,7 +23,7 @@ from nftsm.kernel.lockstep import (
     stack_vector,
 )
 from nftsm.scenario.schema import load_scenario
-from nftsm.simulation.batch import _lockstep_groups, simulate_metrics
+from nftsm.simulation.batch import SHORT_GROUP, _lockstep_groups, simulate_metrics
 
 
 def monte_carlo(count, seed=3, **overrides):
@@ -126,7 +126,7 @@ def test_a_short_group_runs_in_lockstep_once_its_kernel_ran_here(monkeypatch, ma
     from nftsm.kernel.lowering import build_parameters
 
     monkeypatch.setattr(lockstep, "_LOADED", set())
-    scenarios = monte_carlo(LANES // 4, seed=8, **{"simulation.math": math_mode})
+    scenarios = monte_carlo(SHORT_GROUP[math_mode == "fast"], seed=8, **{"simulation.math": math_mode})
     law = scenarios[0].controller.law
     params = np.array([build_parameters(s) for s in scenarios])
     assert [shape for shape, _ in _lockstep_groups(params, law, True)] == [None]  # its kernel has not run here
@@ -134,8 +134,8 @@ def test_a_short_group_runs_in_lockstep_once_its_kernel_ran_here(monkeypatch, ma
     groups = _lockstep_groups(params, law, True)
     assert [shape is not None for shape, _ in groups] == [True]
     assert_rows_identical(simulate_metrics(scenarios), simulate_metrics(scenarios, lockstep=False))
-    # fewer than LANES // 4 run one by one, unless the one-by-one kernel would compile the law's fast twin first
-    few = params[:3]
+    # fewer run one by one, unless the one-by-one kernel would compile the law's fast twin first
+    few = params[:SHORT_GROUP[math_mode == "fast"] - 1]
     monkeypatch.delitem(law._pointer, math_mode, raising=False)
     expected = [math_mode == "fast"]
     assert [shape is not None for shape, _ in _lockstep_groups(few, law, True)] == expected

@@ -9,6 +9,8 @@ import tracemalloc
 import numpy as np
 import pytest
 from click.testing import CliRunner
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from nftsm.cli.main import main
 from nftsm.errors import BudgetError, ScenarioError, SimulationDiverged
@@ -173,3 +175,17 @@ def test_streamed_run_metric_columns_over_the_budget_are_refused(tmp_path, monke
     with pytest.raises(BudgetError, match="metrics"):
         simulate_to_folder("paper-sine", tmp_path / "out", overrides=["simulation.duration=2"])
     assert not (tmp_path / "out").exists()
+
+
+@given(st.lists(st.lists(st.floats(allow_nan=True, allow_infinity=True, width=64), min_size=3, max_size=3), min_size=1, max_size=6))
+@settings(max_examples=200, deadline=None)
+def test_csv_rows_read_back_to_the_same_bits(rows):
+    from nftsm.result import csv_rows
+
+    block = np.array(rows, dtype=float)
+    text = csv_rows(block)
+    assert text.endswith("\n") and text.count("\n") == len(rows)
+    back = np.array([[float(v) for v in line.split(",")] for line in text.splitlines()])
+    assert np.array_equal(back.view(np.int64), block.view(np.int64)) or np.array_equal(back, block, equal_nan=True)
+    edge = np.array([[-0.0, 5e-324, -1.7976931348623157e308], [np.nan, -np.inf, 1e-5]])
+    assert csv_rows(edge) == "-0.0,5e-324,-1.7976931348623157e+308\nnan,-inf,1e-05\n"

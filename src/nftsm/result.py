@@ -142,8 +142,7 @@ class Result:
         yield ",".join(names) + "\n"
         n = self.t.shape[0]
         for start in range(0, n, rows):
-            block = np.column_stack([cols[name][start:start + rows] for name in names]).tolist()
-            yield "".join(",".join(map(repr, row)) + "\n" for row in block)
+            yield csv_rows(np.column_stack([cols[name][start:start + rows] for name in names]))
 
     @classmethod
     def load(cls, folder: str | Path) -> Result:
@@ -185,6 +184,12 @@ class Result:
         except ValueError as error:
             raise ResultFolderError(f"{provenance_path} is not JSON ({error})") from None
         return cls(signals=cols, weights=weights, scenario=scenario, provenance=provenance)
+
+
+def csv_rows(block: np.ndarray) -> str:
+    """The rows of a 2-D float array as CSV lines, each value as its ``repr``: the shortest
+    decimal that reads back to the same bits (``nan``, ``inf``, ``-0.0`` included)."""
+    return "".join(",".join(map(repr, row)) + "\n" for row in block.tolist())
 
 
 def _write_named(stage: Path, folder: Path, name: str, chunks) -> None:

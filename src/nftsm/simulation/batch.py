@@ -289,7 +289,7 @@ def _worth_lockstep(shape, count: int, law) -> bool:
 
     At least :data:`~nftsm.kernel.lockstep.LANES` do. Fewer (a chunk's padded lanes then repeat
     a robot) do when this process has run the shape's kernel, so nothing compiles: from
-    ``LANES // 4`` robots, where a padded chunk costs about what they cost one by one
+    :data:`SHORT_GROUP` robots, where a padded chunk costs about what they cost one by one
     (docs/performance.md), and at any count under fast maths while the law's fast twin, which
     the one-by-one kernel would compile first (seconds), is not compiled yet. A sweep's
     last, short chunk takes the kernel its other chunks loaded.
@@ -298,7 +298,13 @@ def _worth_lockstep(shape, count: int, law) -> bool:
         return True
     if not kernel_loaded(shape):
         return False
-    return count >= LANES // 4 or (shape.fast and not law.pointer_compiled("fast"))
+    return count >= SHORT_GROUP[shape.fast] or (shape.fast and not law.pointer_compiled("fast"))
+
+
+#: Robots from which a group shorter than :data:`~nftsm.kernel.lockstep.LANES` runs in lockstep
+#: (its kernel loaded), by fast maths: a padded chunk costs what they cost one by one at about
+#: 16 robots under fast maths and 31 under libm (docs/performance.md, session 7).
+SHORT_GROUP = {True: LANES // 4, False: LANES // 2}
 
 
 def _run_metrics_chunk(chunk, p_len, n_len, n_steps, tolerances, rows, lockstep=True):

@@ -33,7 +33,7 @@ from nftsm.kernel.rk4 import (
     span_work,
     state_status,
 )
-from nftsm.result import Result, package_versions, result_from_trace
+from nftsm.result import Result, csv_rows, package_versions, result_from_trace
 from nftsm.scenario.schema import Scenario, load_scenario
 
 __all__ = ["raise_for_status", "simulate", "simulate_to_folder", "state_names"]
@@ -288,7 +288,7 @@ def simulate_to_folder(scenario: Scenario | str, out, overwrite: bool = False, o
             for name, i in index.items():
                 kept_columns[name][first:first + count] = block[:, i]
             stream["chunks"] += 1
-            yield "".join(",".join(map(repr, row)) + "\n" for row in block.tolist())
+            yield csv_rows(block)
 
     started = time.perf_counter()
     with staged_folder(out, overwrite) as stage:
