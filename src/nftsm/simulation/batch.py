@@ -3,8 +3,8 @@
 Each chunk is one call of :func:`nftsm.kernel.rk4.rk4_robots` (traces, for
 :func:`simulate_batch`) or :func:`nftsm.kernel.rk4.rk4_robots_metrics` (metrics only, for
 :func:`simulate_metrics`), which run every robot's whole trajectory in one ``prange`` iteration
-with the loop a single run calls; or, for 64 or more robots of one lane shape, of their
-lockstep forms :func:`nftsm.kernel.lockstep.rk4_lockstep` and
+with the loop a single run calls; or, for 64 or more robots of one lane shape (fewer once this
+process has run that shape's kernel: :func:`_worth_lockstep`), of their lockstep forms :func:`nftsm.kernel.lockstep.rk4_lockstep` and
 :func:`~nftsm.kernel.lockstep.rk4_lockstep_metrics`, which do the same arithmetic. So a robot's
 result does not depend on the batch size, its place in the batch or the number of threads: it
 is bit-identical to ``simulate`` of its scenario, and its metrics equal
@@ -71,9 +71,10 @@ def simulate_batch(scenarios: Sequence[Scenario], threads: int | None = None,
     Scenarios that need another path (``solve_ivp``, the MuJoCo plant) run one by one through
     :func:`~nftsm.simulation.single.simulate`. ``threads`` caps numba's threads for this call.
     With ``lockstep``, robots that can run in lockstep (:mod:`nftsm.kernel.lockstep`: at least
-    :data:`~nftsm.kernel.lockstep.LANES` of one shape, time step and reference, whose traces for
-    ``LANES`` robots per thread fit the memory budget) do, in calls of ``LANES`` robots per
-    thread; their Results are the same bit for bit either way.
+    :data:`~nftsm.kernel.lockstep.LANES` of one shape, time step and reference, or fewer as
+    :func:`_worth_lockstep` allows, whose traces for ``LANES`` robots per thread fit the memory
+    budget) do, in calls of ``LANES`` robots per thread; their Results are the same bit for bit
+    either way.
     """
     out: list = [None] * len(scenarios)
 
@@ -229,7 +230,8 @@ def simulate_metrics(scenarios: Sequence[Scenario], threads: int | None = None, 
         As :func:`~nftsm.metrics.summary_metrics`.
     lockstep : bool
         Run robots that can in lockstep (:mod:`nftsm.kernel.lockstep`): at least
-        :data:`~nftsm.kernel.lockstep.LANES` of one shape, time step and reference. Their rows
+        :data:`~nftsm.kernel.lockstep.LANES` of one shape, time step and reference, or fewer as
+        :func:`_worth_lockstep` allows. Their rows
         are the same bit for bit either way; False runs every robot on its own (for comparisons).
 
     Returns
