@@ -567,3 +567,10 @@ def test_a_sweep_with_parquet_parts_of_an_earlier_version_resumes(tmp_path, mc_f
                    out / "parts" / "runs-0000000-0000005.parquet")
     with pytest.raises(SweepError, match="belongs to another plan"):
         run_sweep(mc_file, out, chunk_size=5, resume=True, progress=False, figures=False)
+    # the same chunk in both formats is refused, not merged twice
+    (out / "parts" / "keep").rename(out / "parts" / "runs-0000000-0000005.parquet")
+    from nftsm.studies.sweep.store import write_part
+
+    write_part(out / "parts", build_plan(load_sweep(mc_file)), (0, 5), [{"iae_x_e": 0.0}] * 5)
+    with pytest.raises(SweepError, match="hold the same runs"):
+        run_sweep(mc_file, out, chunk_size=5, resume=True, progress=False, figures=False)

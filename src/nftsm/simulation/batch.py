@@ -4,8 +4,9 @@ Each chunk is one call of :func:`nftsm.kernel.rk4.rk4_robots` (traces, for
 :func:`simulate_batch`) or :func:`nftsm.kernel.rk4.rk4_robots_metrics` (metrics only, for
 :func:`simulate_metrics`), which run every robot's whole trajectory in one ``prange`` iteration
 with the loop a single run calls; or, for 64 or more robots of one lane shape (fewer once this
-process has run that shape's kernel: :func:`_worth_lockstep`), of their lockstep forms :func:`nftsm.kernel.lockstep.rk4_lockstep` and
-:func:`~nftsm.kernel.lockstep.rk4_lockstep_metrics`, which do the same arithmetic. So a robot's
+process has run that shape's kernel: :func:`_worth_lockstep`), of their lockstep forms
+:func:`nftsm.kernel.lockstep.rk4_lockstep` and :func:`~nftsm.kernel.lockstep.rk4_lockstep_metrics`,
+which do the same arithmetic. So a robot's
 result does not depend on the batch size, its place in the batch or the number of threads: it
 is bit-identical to ``simulate`` of its scenario, and its metrics equal
 :func:`~nftsm.metrics.summary_metrics` of that run.
@@ -231,8 +232,8 @@ def simulate_metrics(scenarios: Sequence[Scenario], threads: int | None = None, 
     lockstep : bool
         Run robots that can in lockstep (:mod:`nftsm.kernel.lockstep`): at least
         :data:`~nftsm.kernel.lockstep.LANES` of one shape, time step and reference, or fewer as
-        :func:`_worth_lockstep` allows. Their rows
-        are the same bit for bit either way; False runs every robot on its own (for comparisons).
+        :func:`_worth_lockstep` allows. Their rows are the same bit for bit either way; False
+        runs every robot on its own (for comparisons).
 
     Returns
     -------
