@@ -52,7 +52,8 @@ def main(argv: list[str]) -> None:
     scenarios = robots(count, seconds, overrides)
     (key, members), = list(batch._compiled_groups(scenarios, lambda index, scenario: None))
     _, p_len, n_len, n_steps, _ = key
-    params, states0, pointer = batch._chunk_inputs(members, p_len, n_len)
+    params, states0 = batch._chunk_inputs(members, p_len, n_len)
+    pointer = batch._law_pointer(members)
     law = scenarios[0].controller.law
     shape = lane_shape(params[0], law)
     settings = np.array([run_settings(p[L.P_DT], 0.0, n_steps * p[L.P_DT], 1e-2, 1e-3, 1e-3, n_steps + 1)

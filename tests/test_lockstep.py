@@ -167,6 +167,27 @@ def test_the_metric_update_and_the_state_check_are_lane_loops_too(name):
     assert not re.search(r"call [^@]*@_ZN", body), "it calls a compiled function instead of inlining it"
 
 
+@pytest.mark.parametrize("keep_trace", [False, True], ids=["metrics", "trace"])
+def test_each_chunk_kernel_calls_only_its_own_record_loop(keep_trace):
+    """numba prunes the other branch of run_chunk: the metrics kernel links no trace loop (and
+    compiles none), the trace kernel no metrics loop."""
+    from numba import njit, types
+
+    params = __import__("nftsm.kernel.lowering", fromlist=["build_parameters"]).build_parameters(
+        load_scenario("paper-sine", {"disturbance.kind": "paper"}))
+    shape = lane_shape(params, load_scenario("paper-sine").controller.law)
+    lockstep.compiled_lane_loops(shape, keep_trace)
+    module = lockstep.kernel_module(shape)
+    kernel = module.run_chunk_trace if keep_trace else module.run_chunk_metrics
+    copy = njit(error_model="numpy")(kernel.py_func)  # compiled here: a kernel loaded from the cache keeps no IR
+    f2, f3, i1 = (types.Array(types.float64, 2, "C"), types.Array(types.float64, 3, "C"), types.Array(types.int64, 1, "C"))
+    copy.compile((f2, f2, types.int64, f2, f2, f3, f3, i1, i1, f2))
+    ir = copy.inspect_llvm(copy.signatures[0])
+    own, other = ("lanes_trace", "lanes_record") if keep_trace else ("lanes_record", "lanes_trace")
+    assert own in ir and other not in ir
+    assert ("metrics_update" in ir) is not keep_trace
+
+
 def test_the_generated_source_unrolls_the_nodes_and_names_only_package_functions():
     params = __import__("nftsm.kernel.lowering", fromlist=["build_parameters"]).build_parameters(load_scenario("paper-sine"))
     shape = lane_shape(params, load_scenario("paper-sine").controller.law)

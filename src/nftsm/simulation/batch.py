@@ -133,7 +133,7 @@ def _simulate_each(scenarios: Sequence[Scenario], threads: int | None, consume, 
     with _numba_threads(threads):
         for (_, p_len, n_len, n_steps, nodes), members in _compiled_groups(scenarios, lambda i, s: consume(i, _simulate_slow(s))):
             params = np.array([member[3] for member in members])
-            for shape, rows in _lockstep_groups(params, members[0][2].controller.law, lockstep):
+            for shape, rows in _lockstep_groups(params, members[0][2].controller.law, lockstep, traces=True):
                 part = [members[row] for row in rows]
                 chunk = CHUNK if shape is None else LANES * numba.get_num_threads()
                 if shape is not None and not _fits_memory(part[0][2], chunk):
@@ -266,11 +266,12 @@ def _diverged_row(time: float) -> dict[str, float]:
     return row
 
 
-def _lockstep_groups(params: np.ndarray, law, lockstep: bool) -> list[tuple]:
+def _lockstep_groups(params: np.ndarray, law, lockstep: bool, traces: bool = False) -> list[tuple]:
     """The chunk's rows as ``[(shape, row indices)]``: robots that share a
     :func:`~nftsm.kernel.lockstep.lockstep_key` run in lockstep (``shape``, a
     :class:`~nftsm.kernel.lockstep.LaneShape`) when there are enough of them
-    (:func:`_worth_lockstep`); the others one by one (``shape`` None)."""
+    (:func:`_worth_lockstep` of the kernel that keeps ``traces`` or metrics); the others one by
+    one (``shape`` None)."""
     keys = lockstep_keys(params, law) if lockstep else [None] * len(params)
     groups: dict = {}
     for row, key in enumerate(keys):
@@ -278,7 +279,7 @@ def _lockstep_groups(params: np.ndarray, law, lockstep: bool) -> list[tuple]:
     scalar = groups.pop(None, [])
     out = []
     for key, members in groups.items():
-        if _worth_lockstep(key[0], len(members), law):
+        if _worth_lockstep(key[0], len(members), law, traces):
             out.append((key[0], np.array(members)))
         else:
             scalar += members
@@ -287,7 +288,7 @@ def _lockstep_groups(params: np.ndarray, law, lockstep: bool) -> list[tuple]:
     return out
 
 
-def _worth_lockstep(shape, count: int, law) -> bool:
+def _worth_lockstep(shape, count: int, law, traces: bool = False) -> bool:
     """Whether ``count`` robots of a lockstep ``shape`` run in lockstep rather than one by one.
 
     At least :data:`~nftsm.kernel.lockstep.LANES` do. Fewer (a chunk's padded lanes then repeat
@@ -299,7 +300,7 @@ def _worth_lockstep(shape, count: int, law) -> bool:
     """
     if count >= LANES:
         return True
-    if not kernel_loaded(shape):
+    if not kernel_loaded(shape, traces):
         return False
     return count >= SHORT_GROUP[shape.fast] or (shape.fast and not law.pointer_compiled("fast"))
 
