@@ -2,8 +2,9 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given
+from hypothesis import given, settings
 from hypothesis import strategies as st
+from numba import njit
 
 from nftsm.dynamics.robot import (
     disturbance_acceleration,
@@ -14,6 +15,7 @@ from nftsm.dynamics.robot import (
     torque_for_acceleration,
     wrap_angle,
 )
+from nftsm.kernel.fastmath import fused_multiply_add
 
 positive = st.floats(min_value=0.05, max_value=20.0)
 value = st.floats(min_value=-50.0, max_value=50.0)
@@ -135,14 +137,15 @@ def test_wrap_angle_of_a_heading_past_all_precision_or_not_finite_is_nan():
         assert math.isnan(wrap_angle(angle)), angle
 
 
+@njit
+def _compiled_fma(a, b, c):
+    return fused_multiply_add(a, b, c)
+
+
+@settings(deadline=None)  # the first example compiles
 @given(st.floats(min_value=-1e6, max_value=1e6), st.floats(min_value=-1e6, max_value=1e6), st.floats(min_value=-1e12, max_value=1e12))
 def test_fused_multiply_add_rounds_once(a, b, c):
     from fractions import Fraction
 
-    from numba import njit
-
-    from nftsm.kernel.fastmath import fused_multiply_add
-
-    fma = njit(lambda a, b, c: fused_multiply_add(a, b, c))
     exact = Fraction(a) * Fraction(b) + Fraction(c)
-    assert fma(a, b, c) == float(exact)  # float(Fraction) rounds to nearest, once
+    assert _compiled_fma(a, b, c) == float(exact)  # float(Fraction) rounds to nearest, once
