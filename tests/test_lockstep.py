@@ -283,14 +283,14 @@ def test_a_cache_folder_that_cannot_be_written_falls_back_to_the_temporary_direc
     import os
     import tempfile
 
-    from nftsm.kernel.lockstep import _written
+    from nftsm.kernel.generated import written
 
     blocked = tmp_path / "file-not-folder"
     blocked.write_text("")  # a file where the folder would be: mkdir fails whatever the user
-    path = _written(blocked / "lockstep", "lanes_test.py", "x = 1\n")
+    path = written(blocked / "lockstep", "lanes_test.py", "x = 1\n")
     assert path.parent == Path(tempfile.gettempdir()) / f"nftsm-lockstep-{os.getuid()}"
     assert path.read_text() == "x = 1\n"
-    assert _written(tmp_path / "ok", "lanes_test.py", "y = 2\n") == tmp_path / "ok" / "lanes_test.py"
+    assert written(tmp_path / "ok", "lanes_test.py", "y = 2\n") == tmp_path / "ok" / "lanes_test.py"
 
 
 def test_a_spline_reference_is_shared_by_its_points_and_a_law_gain_does_not_split_a_chunk():

@@ -187,3 +187,34 @@ def test_installed_packages_bring_laws_through_the_entry_point_group(monkeypatch
     assert law.compiled and law.settings.__name__ == "PowerRateSettings"
     result = nftsm.simulate("paper-sine", {**PLAIN, "controller.kind": "entry_power_rate", "simulation.duration": 0.2})
     assert np.isfinite(result["tau1"]).all()
+
+
+def test_a_registered_laws_fast_twin_is_loaded_from_the_disk_cache_by_the_next_process(tmp_path):
+    code = "from nftsm.control.registry import get_law; print(get_law('smc').function_pointer('fast').cache_hits)"
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path)}
+    hits = [subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True).stdout.split()[-1]
+            for _ in range(2)]
+    assert hits == ["0", "1"]  # compiled by the first process, loaded by the second
+    assert len(list((tmp_path / "nftsm-lockstep").glob("fastlaw_*.py"))) == 1
+
+
+def test_an_unregistered_laws_fast_twin_is_compiled_in_process_and_computes_what_the_registered_one_does():
+    import dataclasses
+
+    from nftsm.control.registry import get_law, law_at
+
+    law = get_law("smc")
+    copy = dataclasses.replace(law, name="smc-unregistered", _pointer={})
+    pointers = [law.function_pointer("fast"), copy.function_pointer("fast")]
+    assert pointers[1].cache_hits == 0 and pointers[0].address != pointers[1].address
+
+    @njit
+    def call(address, settings):
+        f = law_at(address)
+        state, rate, out = np.zeros(0), np.zeros(0), np.zeros(4)
+        event = f(0.3, 0.02, -0.01, state, settings, rate, out)
+        return event, out
+
+    settings = np.array(law.lower(law.default_settings()), dtype=float)
+    (event_a, out_a), (event_b, out_b) = (call(p.address, settings) for p in pointers)
+    assert event_a == event_b and out_a.tobytes() == out_b.tobytes() and np.isfinite(out_a).all()

@@ -39,16 +39,10 @@ from __future__ import annotations
 import concurrent.futures
 import contextlib
 import functools
-import hashlib
-import importlib.util
 import inspect
-import os
 import re
-import sys
-import tempfile
 import warnings
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 from llvmlite import ir
@@ -59,10 +53,9 @@ from numba.extending import intrinsic
 
 from nftsm.kernel import layout as L
 from nftsm.kernel.closed_loop import disturbance_at, reference_at
-from nftsm.kernel.jit import source_digest
+from nftsm.kernel.generated import function_salt, generated_module
 from nftsm.kernel.online_metrics import RUN_METRICS, RUN_SLOTS, run_finish, run_start
 from nftsm.kernel.rk4 import STATUS_OK, STATUS_SINGULAR
-from nftsm.result import write_atomic
 
 LANES = 64
 """Robots per chunk: a lane loop of 64 runs at the speed of 2048 (docs/performance.md, (f))."""
@@ -567,15 +560,6 @@ def common_source() -> str:
         '@njit(cache=True, error_model="numpy", _nrt=False, pipeline_class=NoAliasCompiler)')
 
 
-def kernel_directory() -> Path:
-    """Where generated kernels are kept (and numba caches their machine code, beside them):
-    ``$NUMBA_CACHE_DIR/nftsm-lockstep`` if set, else ``$XDG_CACHE_HOME/nftsm/lockstep``
-    (``~/.cache/nftsm/lockstep``)."""
-    if os.environ.get("NUMBA_CACHE_DIR"):
-        return Path(os.environ["NUMBA_CACHE_DIR"]) / "nftsm-lockstep"
-    return Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "nftsm" / "lockstep"
-
-
 @functools.cache
 def kernel_module(shape: LaneShape):
     """The generated, compiled module of a shape (written and imported once per process).
@@ -587,43 +571,14 @@ def kernel_module(shape: LaneShape):
     from nftsm.control.registry import get_law
 
     law_code = getattr(get_law(shape.law).speed_loop, "py_func", None)
-    return _generated_module("lanes", module_source(shape), repr(law_code.__code__.co_code if law_code else ""))
+    return generated_module("lanes", module_source(shape), function_salt(law_code) if law_code else "")
 
 
 @functools.cache
 def common_module():
     """The generated module of the lane loops every shape shares (:func:`common_source`),
     compiled once per installation rather than once per shape; named as :func:`kernel_module`."""
-    return _generated_module("common", common_source())
-
-
-def _generated_module(prefix: str, source: str, salt: str = ""):
-    """The module of ``source``, written to :func:`kernel_directory` as ``<prefix>_<digest>.py``
-    (the digest of the source, the package's source files and ``salt``) and imported."""
-    digest = hashlib.sha1((source + source_digest(Path(__file__).resolve().parents[1]) + salt).encode()).hexdigest()[:20]
-    path = _written(kernel_directory(), f"{prefix}_{digest}.py", source)
-    name = f"nftsm_lockstep_{prefix}_{digest}"
-    spec = importlib.util.spec_from_file_location(name, path)
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[name] = module  # numba's cached code finds its globals' module by name
-    spec.loader.exec_module(module)
-    return module
-
-
-def _written(directory: Path, file_name: str, source: str) -> Path:
-    """``directory / file_name`` holding ``source``; in a folder of the system's temporary
-    directory instead when ``directory`` cannot be written (a read-only home: the kernel then
-    compiles once per machine boot, not once per install)."""
-    for folder in (directory, Path(tempfile.gettempdir()) / f"nftsm-lockstep-{os.getuid()}"):
-        path = folder / file_name
-        try:
-            folder.mkdir(parents=True, exist_ok=True)
-            if not path.exists():
-                write_atomic(path, source)
-            return path
-        except OSError:
-            continue
-    raise OSError(f"nftsm.kernel.lockstep: cannot write the generated kernel to {directory} or the temporary directory")
+    return generated_module("common", common_source())
 
 
 def chunk_kernel(shape: LaneShape, keep_trace: bool):
