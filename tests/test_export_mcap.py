@@ -14,6 +14,8 @@ from collections import defaultdict
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 pytest.importorskip("mcap_ros2")
 
@@ -254,6 +256,50 @@ def test_metadata_record(result, exported, tmp_path):
     assert "round(t * 1e9) ns" in meta["time_base"]
 
 
+# --- the CDR templates ----------------------------------------------------------------------------
+
+_ODD_NUMBERS = st.one_of(st.floats(allow_nan=True, allow_infinity=True), st.sampled_from([0.0, -0.0, 5e-324, -1.2345678901234567e-301]))
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.tuples(st.integers(0, 2**31 - 1), st.integers(0, 999_999_999), _ODD_NUMBERS, _ODD_NUMBERS), min_size=1, max_size=5))
+def test_a_template_encodes_each_message_as_the_library_does(rows):
+    """Template bytes against mcap-ros2-support's own encoding of the same message, number by number."""
+    from mcap_ros2.writer import Writer
+
+    def build(sec, nanosec, tau1, tau2):
+        return {"header": {"stamp": {"sec": sec, "nanosec": nanosec}, "frame_id": ""}, "name": list(em.WHEEL_NAMES),
+                "position": [], "velocity": [], "effort": [tau1, tau2]}
+
+    encode = em._encoder(Writer, "sensor_msgs/msg/JointState")
+    template = em._Template(encode, build, ("<i4", "<u4", "<f8", "<f8"))
+    columns = [np.array(column) for column in zip(*rows)]
+    assert template.messages(*columns) == [encode(build(*row)) for row in rows]
+
+
+def test_the_exported_messages_are_those_the_library_would_encode(result, exported):
+    """Every 50th message of two topics, decoded and encoded again by mcap-ros2-support, gives the same bytes."""
+    from mcap_ros2.writer import Writer
+
+    messages = exported[2]
+    checked = 0
+    for topic in (em.TOPIC_ROBOT_ODOM, em.TOPIC_TF):
+        encode = em._encoder(Writer, em.TOPIC_TYPES[topic])
+        for _, _, message, decoded in messages[topic][::50]:
+            assert encode(_as_dict(decoded)) == message.data, topic
+            checked += 1
+    assert checked == 2 * len(result.t[::EVERY][::50])
+
+
+def _as_dict(decoded):
+    """A decoded ROS 2 message (``mcap_ros2``'s dynamic objects) as nested dicts and lists."""
+    if isinstance(decoded, list):
+        return [_as_dict(item) for item in decoded]
+    if hasattr(decoded, "__slots__"):
+        return {name: _as_dict(getattr(decoded, name)) for name in decoded.__slots__}
+    return decoded
+
+
 # --- atomic writing -----------------------------------------------------------------------------
 
 
@@ -275,11 +321,11 @@ def test_failing_write_leaves_no_partial_target(result, tmp_path):
 
 
 def test_failing_write_keeps_the_previous_file(result, tmp_path, monkeypatch):
-    from mcap_ros2.writer import Writer
+    from mcap.writer import Writer
 
     target = tmp_path / "run.mcap"
     target.write_bytes(b"previous")
-    original = Writer.write_message
+    original = Writer.add_message
     calls = 0
 
     def fail_late(self, *args, **kwargs):  # fail in the middle of the message loop
@@ -289,7 +335,7 @@ def test_failing_write_keeps_the_previous_file(result, tmp_path, monkeypatch):
             raise RuntimeError("disk on fire")
         return original(self, *args, **kwargs)
 
-    monkeypatch.setattr(Writer, "write_message", fail_late)
+    monkeypatch.setattr(Writer, "add_message", fail_late)
     with pytest.raises(RuntimeError, match="disk on fire"):
         export_mcap(result, target)
     assert calls == 501

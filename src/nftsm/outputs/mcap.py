@@ -457,8 +457,78 @@ def _odometry(stamp, child: str, x, y, qz, qw, v, w) -> dict[str, Any]:
 
 
 
+class _Template:
+    """The CDR bytes of one kind of fixed-size message, filled in from columns of numbers.
+
+    A message whose strings and sequence lengths do not change has the same bytes in every
+    instance but those of its numbers. ``build(*numbers)`` makes the message (a dict for
+    ``mcap-ros2-support``'s encoder) from its numbers, of the numpy types ``kinds``
+    (``"<f8"``, ``"<i4"``, ``"<u4"``). The template is the library's encoding of the message
+    built from distinct sentinel numbers, each found exactly once in it; :meth:`messages`
+    writes each instance's numbers at those offsets, for all instances in one numpy block.
+    """
+
+    def __init__(self, encode, build, kinds: tuple[str, ...]):
+        sentinels = [_sentinel(kind, slot) for slot, kind in enumerate(kinds)]
+        data = encode(build(*sentinels))
+        self.kinds = kinds
+        self.template = np.frombuffer(data, dtype=np.uint8)
+        self.offsets = []
+        for value, kind in zip(sentinels, kinds):
+            pattern = np.array([value], dtype=kind).tobytes()
+            at = data.find(pattern)
+            if at < 0 or data.find(pattern, at + 1) >= 0:
+                raise RuntimeError(f"CDR template: a {kind} number is not at one place of the encoded message")
+            self.offsets.append(at)
+
+    def messages(self, *columns) -> list[bytes]:
+        """The encoded messages whose numbers are ``columns`` (one array per number, in ``kinds`` order)."""
+        count, size = len(columns[0]), self.template.size
+        block = np.tile(self.template, (count, 1))
+        for at, kind, column in zip(self.offsets, self.kinds, columns):
+            values = np.ascontiguousarray(column, dtype=kind)
+            block[:, at:at + values.itemsize] = values.view(np.uint8).reshape(count, values.itemsize)
+        data = block.tobytes()
+        return [data[start:start + size] for start in range(0, count * size, size)]
+
+
+def _sentinel(kind: str, slot: int):
+    """A number of type ``kind`` unlikely to occur in a message by chance, distinct per slot."""
+    if kind == "<f8":
+        return -1.2345678901234567e-301 * (slot + 3)
+    return 0x5A3C0000 + 17 * slot  # fits int32 and uint32, stamps never reach it
+
+
+def _encoder(writer_class, type_name: str):
+    """``encode(message) -> bytes``: ``mcap-ros2-support``'s CDR encoding of a message of
+    ``type_name`` (through its public writer: one message written to an in-memory MCAP and read back)."""
+    import io
+
+    from mcap.reader import make_reader
+
+    def encode(message) -> bytes:
+        buffer = io.BytesIO()
+        writer = writer_class(buffer)
+        writer.write_message("/encode", writer.register_msgdef(type_name, SCHEMAS[type_name]), message, log_time=0)
+        writer.finish()
+        buffer.seek(0)
+        (_, _, record), = make_reader(buffer).iter_messages()
+        return record.data
+
+    return encode
+
+
 def _write(result: Result, handle, every: int, writer_class) -> tuple[dict[str, int], int]:
-    """Write all channels, messages and the metadata record to an open binary file."""
+    """Write all channels, messages and the metadata record to an open binary file.
+
+    ``writer_class`` is ``mcap-ros2-support``'s writer, which encodes the path message and the
+    :class:`_Template` of each other topic; the file is written by ``mcap``'s own writer, with the
+    same settings (zstd chunks of 1 MiB, CRCs)."""
+    from mcap.writer import LIBRARY_IDENTIFIER, CompressionType
+    from mcap.writer import Writer as McapWriter
+
+    from nftsm.result import package_versions
+
     t = np.asarray(result.t, dtype=float)
     if t.ndim != 1 or t.size == 0:
         raise ValueError("result has no time samples")
@@ -467,55 +537,74 @@ def _write(result: Result, handle, every: int, writer_class) -> tuple[dict[str, 
     stamps_ns = np.rint(t * 1e9).astype(np.int64)
     idx = np.arange(0, t.size, every)
 
-    def column(name: str, where=idx) -> list[float]:
-        return np.asarray(result[name], dtype=float)[where].tolist()
+    def column(name: str, where=idx) -> np.ndarray:
+        return np.asarray(result[name], dtype=float)[where]
 
-    writer = writer_class(handle)
-    schemas = {name: writer.register_msgdef(name, text) for name, text in SCHEMAS.items()}
+    writer = McapWriter(handle, chunk_size=1024 * 1024, compression=CompressionType.ZSTD, enable_crcs=True)
+    writer.start(profile="ros2", library=f"{LIBRARY_IDENTIFIER} mcap-ros2-support/{package_versions('mcap-ros2-support')['mcap-ros2-support']}")
+    schemas = {name: writer.register_schema(name, "ros2msg", text.encode()) for name, text in SCHEMAS.items()}
+    channels = {topic: writer.register_channel(topic, "cdr", schemas[name]) for topic, name in TOPIC_TYPES.items()}
+    encoders = {name: _encoder(writer_class, name) for name in SCHEMAS}
     counts = {topic: 0 for topic in TOPIC_TYPES}
 
-    def put(topic: str, message: dict, ns: int) -> None:
-        writer.write_message(topic, schemas[TOPIC_TYPES[topic]], message, log_time=ns, publish_time=ns, sequence=counts[topic])
+    def put(topic: str, data: bytes, ns: int) -> None:
+        writer.add_message(channels[topic], log_time=ns, data=data, publish_time=ns, sequence=counts[topic])
         counts[topic] += 1
 
     # /reference/path: the whole reference, once, at t = 0.
     path_idx = _path_indices(t.size)
-    pz, pw = _quaternion_z(np.asarray(result["theta_r"], dtype=float)[path_idx])
+    pz, pw = _quaternion_z(column("theta_r", path_idx))
     poses = [
         {"header": {"stamp": _stamp(ns), "frame_id": FRAME_MAP}, "pose": _pose(px, py, qz, qw)}
-        for ns, px, py, qz, qw in zip(stamps_ns[path_idx].tolist(), column("x_r", path_idx), column("y_r", path_idx), pz, pw)
+        for ns, px, py, qz, qw in zip(stamps_ns[path_idx].tolist(), column("x_r", path_idx).tolist(),
+                                      column("y_r", path_idx).tolist(), pz, pw)
     ]
-    put(TOPIC_REFERENCE_PATH, {"header": {"stamp": _stamp(0), "frame_id": FRAME_MAP}, "poses": poses}, 0)
+    path_message = {"header": {"stamp": _stamp(0), "frame_id": FRAME_MAP}, "poses": poses}
+    put(TOPIC_REFERENCE_PATH, encoders[TOPIC_TYPES[TOPIC_REFERENCE_PATH]](path_message), 0)
 
-    rz, rw = _quaternion_z(np.asarray(result["theta"], dtype=float)[idx])
-    fz, fw = _quaternion_z(np.asarray(result["theta_r"], dtype=float)[idx])
-    robot = zip(column("x"), column("y"), rz, rw, column("v"), column("w"))
-    reference = zip(column("x_r"), column("y_r"), fz, fw, column("v_r"), column("w_r"))
-    commands = zip(column("v_c"), column("w_c"))
-    torques = zip(column("tau1"), column("tau2"))
-    errors = zip(*(column(name) for name in ERROR_SIGNALS))
+    def stamp(sec, nanosec):
+        return {"sec": sec, "nanosec": nanosec}
+
+    def template(topic, build, kinds):
+        return _Template(encoders[TOPIC_TYPES[topic]], build, kinds)
+
+    f8, i4, u4 = "<f8", "<i4", "<u4"
     layout = {"dim": [{"label": ERROR_LABEL, "size": len(ERROR_SIGNALS), "stride": len(ERROR_SIGNALS)}], "data_offset": 0}
-    for ns, (x, y, qz, qw, v, w), ref, (v_c, w_c), (tau1, tau2), error in zip(
-        stamps_ns[idx].tolist(), robot, reference, commands, torques, errors
-    ):
-        stamp = _stamp(ns)
-        put(TOPIC_ROBOT_ODOM, _odometry(stamp, FRAME_BASE, x, y, qz, qw, v, w), ns)
-        put(TOPIC_REFERENCE_ODOM, _odometry(stamp, FRAME_REFERENCE, *ref), ns)
-        put(TOPIC_CMD_VEL, {"linear": {"x": v_c, "y": 0.0, "z": 0.0}, "angular": {"x": 0.0, "y": 0.0, "z": w_c}}, ns)
-        put(
-            TOPIC_WHEEL_TORQUES,
-            {"header": {"stamp": stamp, "frame_id": ""}, "name": list(WHEEL_NAMES), "position": [], "velocity": [], "effort": [tau1, tau2]},
-            ns,
-        )
-        put(TOPIC_TRACKING_ERRORS, {"layout": layout, "data": list(error)}, ns)
-        transform = {
-            "header": {"stamp": stamp, "frame_id": FRAME_MAP},
-            "child_frame_id": FRAME_BASE,
-            "transform": {"translation": {"x": x, "y": y, "z": 0.0}, "rotation": {"x": 0.0, "y": 0.0, "z": qz, "w": qw}},
-        }
-        put(TOPIC_TF, {"transforms": [transform]}, ns)
-
-    from nftsm.result import package_versions
+    templates = {
+        TOPIC_ROBOT_ODOM: template(TOPIC_ROBOT_ODOM, lambda s, n, *pose: _odometry(stamp(s, n), FRAME_BASE, *pose),
+                                   (i4, u4) + (f8,) * 6),
+        TOPIC_REFERENCE_ODOM: template(TOPIC_REFERENCE_ODOM,
+                                       lambda s, n, *pose: _odometry(stamp(s, n), FRAME_REFERENCE, *pose), (i4, u4) + (f8,) * 6),
+        TOPIC_CMD_VEL: template(TOPIC_CMD_VEL, lambda v_c, w_c: {"linear": {"x": v_c, "y": 0.0, "z": 0.0},
+                                                                  "angular": {"x": 0.0, "y": 0.0, "z": w_c}}, (f8, f8)),
+        TOPIC_WHEEL_TORQUES: template(TOPIC_WHEEL_TORQUES, lambda s, n, tau1, tau2: {
+            "header": {"stamp": stamp(s, n), "frame_id": ""}, "name": list(WHEEL_NAMES), "position": [], "velocity": [],
+            "effort": [tau1, tau2]}, (i4, u4, f8, f8)),
+        TOPIC_TRACKING_ERRORS: template(TOPIC_TRACKING_ERRORS, lambda *error: {"layout": layout, "data": list(error)},
+                                        (f8,) * len(ERROR_SIGNALS)),
+        TOPIC_TF: template(TOPIC_TF, lambda s, n, x, y, qz, qw: {"transforms": [{
+            "header": {"stamp": stamp(s, n), "frame_id": FRAME_MAP}, "child_frame_id": FRAME_BASE,
+            "transform": {"translation": {"x": x, "y": y, "z": 0.0}, "rotation": {"x": 0.0, "y": 0.0, "z": qz, "w": qw}}}]},
+            (i4, u4) + (f8,) * 4),
+    }
+    ns = stamps_ns[idx]
+    sec, nanosec = ns // 1_000_000_000, ns % 1_000_000_000
+    rz, rw = _quaternion_z(column("theta"))
+    fz, fw = _quaternion_z(column("theta_r"))
+    x, y = column("x"), column("y")
+    columns = {
+        TOPIC_ROBOT_ODOM: (sec, nanosec, x, y, rz, rw, column("v"), column("w")),
+        TOPIC_REFERENCE_ODOM: (sec, nanosec, column("x_r"), column("y_r"), fz, fw, column("v_r"), column("w_r")),
+        TOPIC_CMD_VEL: (column("v_c"), column("w_c")),
+        TOPIC_WHEEL_TORQUES: (sec, nanosec, column("tau1"), column("tau2")),
+        TOPIC_TRACKING_ERRORS: tuple(column(name) for name in ERROR_SIGNALS),
+        TOPIC_TF: (sec, nanosec, x, y, rz, rw),
+    }
+    encoded = {topic: templates[topic].messages(*values) for topic, values in columns.items()}
+    # one sample's messages after the other, topic by topic, as they would be recorded
+    for sample, time_ns in enumerate(ns.tolist()):
+        for topic, messages in encoded.items():
+            put(topic, messages[sample], time_ns)
 
     versions = {"python": sys.version.split()[0], **package_versions("mcap", "mcap-ros2-support")}
     writer.add_metadata(

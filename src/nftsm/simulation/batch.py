@@ -295,8 +295,8 @@ def _worth_lockstep(shape, count: int, law, traces: bool = False) -> bool:
     a robot) do when this process has run the shape's kernel, so nothing compiles: from
     :data:`SHORT_GROUP` robots, where a padded chunk costs about what they cost one by one
     (docs/performance.md), and at any count under fast maths while the law's fast twin, which
-    the one-by-one kernel would compile first (seconds), is not compiled yet. A sweep's
-    last, short chunk takes the kernel its other chunks loaded.
+    the one-by-one kernel would compile or load from the disk cache first, is not made yet. A
+    sweep's last, short chunk takes the kernel its other chunks loaded.
     """
     if count >= LANES:
         return True
