@@ -607,6 +607,9 @@ def _run_chunks(kernel, params, states0, n_steps, settings, metrics_out, traces,
                final_states[rows])
 
     starts = range(0, robots, LANES)
+    if not kernel.signatures:  # the first call compiles or loads it: here, not in two threads at once
+        run(starts[0])
+        starts = starts[1:]
     threads = min(numba.get_num_threads(), len(starts))
     if threads <= 1:
         for start in starts:
