@@ -320,6 +320,13 @@ def test_failing_write_leaves_no_partial_target(result, tmp_path):
     assert os.listdir(tmp_path) == []
 
 
+def test_a_time_past_what_a_stamp_holds_is_refused_not_wrapped(result, tmp_path):
+    late = dataclasses.replace(result, signals={**result.signals, "t": result.t + 2.0**31})
+    with pytest.raises(ValueError, match=re.escape("a ROS 2 stamp holds at most 2**31 - 1 s")):
+        export_mcap(late, tmp_path / "run.mcap")
+    assert os.listdir(tmp_path) == []
+
+
 def test_failing_write_keeps_the_previous_file(result, tmp_path, monkeypatch):
     from mcap.writer import Writer
 

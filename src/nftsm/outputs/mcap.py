@@ -534,6 +534,8 @@ def _write(result: Result, handle, every: int, writer_class) -> tuple[dict[str, 
         raise ValueError("result has no time samples")
     if not np.all(np.isfinite(t)) or t[0] < 0.0 or np.any(np.diff(t) < 0.0):
         raise ValueError("result.t must be finite, non-negative and non-decreasing to be stamped")
+    if t[-1] >= 2.0**31:
+        raise ValueError(f"result.t reaches {t[-1]!r} s: a ROS 2 stamp holds at most 2**31 - 1 s")
     stamps_ns = np.rint(t * 1e9).astype(np.int64)
     idx = np.arange(0, t.size, every)
 
@@ -670,7 +672,7 @@ def export_mcap(result: Result, path: str | os.PathLike, *, every: int = 1) -> E
         ``mcap`` / ``mcap-ros2-support`` missing: install the extra, ``pip install 'nftsm[ros]'``.
     ValueError
         ``every`` not a positive integer, or a time grid that cannot be stamped (empty, negative,
-        decreasing or non-finite).
+        decreasing, non-finite, or past the 2**31 - 1 s of a ROS 2 stamp).
     OSError
         The file cannot be written; no partial file is left behind.
 
