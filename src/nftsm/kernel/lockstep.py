@@ -597,14 +597,11 @@ def _run_chunks(kernel, params, states0, n_steps, settings, metrics_out, traces,
     import numba
 
     robots = params.shape[0]
-    keep_trace = traces.shape[0] > 0
 
     def run(start: int) -> None:
-        rows = slice(start, min(start + LANES, robots))
-        kernel(params[rows], states0[rows], n_steps, settings[rows] if not keep_trace else settings,
-               metrics_out[rows] if not keep_trace else metrics_out, traces[rows] if keep_trace else traces,
-               weight_traces[rows] if keep_trace else weight_traces, statuses[rows], final_steps[rows],
-               final_states[rows])
+        rows = slice(start, start + LANES)  # the outputs a kernel does not keep have no rows: sliced, still none
+        kernel(params[rows], states0[rows], n_steps, settings[rows], metrics_out[rows], traces[rows], weight_traces[rows],
+               statuses[rows], final_steps[rows], final_states[rows])
 
     starts = range(0, robots, LANES)
     if not kernel.signatures:  # the first call compiles or loads it: here, not in two threads at once

@@ -434,7 +434,12 @@ def _path_indices(n: int) -> np.ndarray:
 
 
 def _stamp(ns: int) -> dict[str, int]:
-    return {"sec": ns // 1_000_000_000, "nanosec": ns % 1_000_000_000}
+    return _time(*divmod(ns, 1_000_000_000))
+
+
+def _time(sec: int, nanosec: int) -> dict[str, int]:
+    """A ``builtin_interfaces/msg/Time``."""
+    return {"sec": sec, "nanosec": nanosec}
 
 
 def _pose(x: float, y: float, qz: float, qw: float) -> dict[str, Any]:
@@ -564,45 +569,33 @@ def _write(result: Result, handle, every: int, writer_class) -> tuple[dict[str, 
     path_message = {"header": {"stamp": _stamp(0), "frame_id": FRAME_MAP}, "poses": poses}
     put(TOPIC_REFERENCE_PATH, encoders[TOPIC_TYPES[TOPIC_REFERENCE_PATH]](path_message), 0)
 
-    def stamp(sec, nanosec):
-        return {"sec": sec, "nanosec": nanosec}
-
-    def template(topic, build, kinds):
-        return _Template(encoders[TOPIC_TYPES[topic]], build, kinds)
-
     f8, i4, u4 = "<f8", "<i4", "<u4"
-    layout = {"dim": [{"label": ERROR_LABEL, "size": len(ERROR_SIGNALS), "stride": len(ERROR_SIGNALS)}], "data_offset": 0}
-    templates = {
-        TOPIC_ROBOT_ODOM: template(TOPIC_ROBOT_ODOM, lambda s, n, *pose: _odometry(stamp(s, n), FRAME_BASE, *pose),
-                                   (i4, u4) + (f8,) * 6),
-        TOPIC_REFERENCE_ODOM: template(TOPIC_REFERENCE_ODOM,
-                                       lambda s, n, *pose: _odometry(stamp(s, n), FRAME_REFERENCE, *pose), (i4, u4) + (f8,) * 6),
-        TOPIC_CMD_VEL: template(TOPIC_CMD_VEL, lambda v_c, w_c: {"linear": {"x": v_c, "y": 0.0, "z": 0.0},
-                                                                  "angular": {"x": 0.0, "y": 0.0, "z": w_c}}, (f8, f8)),
-        TOPIC_WHEEL_TORQUES: template(TOPIC_WHEEL_TORQUES, lambda s, n, tau1, tau2: {
-            "header": {"stamp": stamp(s, n), "frame_id": ""}, "name": list(WHEEL_NAMES), "position": [], "velocity": [],
-            "effort": [tau1, tau2]}, (i4, u4, f8, f8)),
-        TOPIC_TRACKING_ERRORS: template(TOPIC_TRACKING_ERRORS, lambda *error: {"layout": layout, "data": list(error)},
-                                        (f8,) * len(ERROR_SIGNALS)),
-        TOPIC_TF: template(TOPIC_TF, lambda s, n, x, y, qz, qw: {"transforms": [{
-            "header": {"stamp": stamp(s, n), "frame_id": FRAME_MAP}, "child_frame_id": FRAME_BASE,
-            "transform": {"translation": {"x": x, "y": y, "z": 0.0}, "rotation": {"x": 0.0, "y": 0.0, "z": qz, "w": qw}}}]},
-            (i4, u4) + (f8,) * 4),
-    }
     ns = stamps_ns[idx]
-    sec, nanosec = ns // 1_000_000_000, ns % 1_000_000_000
+    sec, nanosec = np.divmod(ns, 1_000_000_000)
     rz, rw = _quaternion_z(column("theta"))
     fz, fw = _quaternion_z(column("theta_r"))
     x, y = column("x"), column("y")
-    columns = {
-        TOPIC_ROBOT_ODOM: (sec, nanosec, x, y, rz, rw, column("v"), column("w")),
-        TOPIC_REFERENCE_ODOM: (sec, nanosec, column("x_r"), column("y_r"), fz, fw, column("v_r"), column("w_r")),
-        TOPIC_CMD_VEL: (column("v_c"), column("w_c")),
-        TOPIC_WHEEL_TORQUES: (sec, nanosec, column("tau1"), column("tau2")),
-        TOPIC_TRACKING_ERRORS: tuple(column(name) for name in ERROR_SIGNALS),
-        TOPIC_TF: (sec, nanosec, x, y, rz, rw),
+    layout = {"dim": [{"label": ERROR_LABEL, "size": len(ERROR_SIGNALS), "stride": len(ERROR_SIGNALS)}], "data_offset": 0}
+    # topic: (the message of its numbers, their CDR types, their columns)
+    topics = {
+        TOPIC_ROBOT_ODOM: (lambda s, n, *pose: _odometry(_time(s, n), FRAME_BASE, *pose), (i4, u4) + (f8,) * 6,
+                           (sec, nanosec, x, y, rz, rw, column("v"), column("w"))),
+        TOPIC_REFERENCE_ODOM: (lambda s, n, *pose: _odometry(_time(s, n), FRAME_REFERENCE, *pose), (i4, u4) + (f8,) * 6,
+                               (sec, nanosec, column("x_r"), column("y_r"), fz, fw, column("v_r"), column("w_r"))),
+        TOPIC_CMD_VEL: (lambda v_c, w_c: {"linear": {"x": v_c, "y": 0.0, "z": 0.0}, "angular": {"x": 0.0, "y": 0.0, "z": w_c}},
+                        (f8, f8), (column("v_c"), column("w_c"))),
+        TOPIC_WHEEL_TORQUES: (lambda s, n, tau1, tau2: {
+            "header": {"stamp": _time(s, n), "frame_id": ""}, "name": list(WHEEL_NAMES), "position": [], "velocity": [],
+            "effort": [tau1, tau2]}, (i4, u4, f8, f8), (sec, nanosec, column("tau1"), column("tau2"))),
+        TOPIC_TRACKING_ERRORS: (lambda *error: {"layout": layout, "data": list(error)}, (f8,) * len(ERROR_SIGNALS),
+                                tuple(column(name) for name in ERROR_SIGNALS)),
+        TOPIC_TF: (lambda s, n, x, y, qz, qw: {"transforms": [{
+            "header": {"stamp": _time(s, n), "frame_id": FRAME_MAP}, "child_frame_id": FRAME_BASE,
+            "transform": {"translation": {"x": x, "y": y, "z": 0.0}, "rotation": {"x": 0.0, "y": 0.0, "z": qz, "w": qw}}}]},
+            (i4, u4) + (f8,) * 4, (sec, nanosec, x, y, rz, rw)),
     }
-    encoded = {topic: templates[topic].messages(*values) for topic, values in columns.items()}
+    encoded = {topic: _Template(encoders[TOPIC_TYPES[topic]], build, kinds).messages(*values)
+               for topic, (build, kinds, values) in topics.items()}
     # one sample's messages after the other, topic by topic, as they would be recorded
     for sample, time_ns in enumerate(ns.tolist()):
         for topic, messages in encoded.items():

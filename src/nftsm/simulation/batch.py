@@ -6,10 +6,9 @@ Each chunk is one call of :func:`nftsm.kernel.rk4.rk4_robots` (traces, for
 with the loop a single run calls; or, for 64 or more robots of one lane shape (fewer once this
 process has run that shape's kernel: :func:`_worth_lockstep`), of their lockstep forms
 :func:`nftsm.kernel.lockstep.rk4_lockstep` and :func:`~nftsm.kernel.lockstep.rk4_lockstep_metrics`,
-which do the same arithmetic. So a robot's
-result does not depend on the batch size, its place in the batch or the number of threads: it
-is bit-identical to ``simulate`` of its scenario, and its metrics equal
-:func:`~nftsm.metrics.summary_metrics` of that run.
+which do the same arithmetic. So a robot's result does not depend on the batch size, its place
+in the batch or the number of threads: it is bit-identical to ``simulate`` of its scenario, and
+its metrics equal :func:`~nftsm.metrics.summary_metrics` of that run.
 
 :func:`simulate_metrics` is the entry point of sweeps, Monte Carlo studies and tuning. It
 writes no trace: each robot's metrics are accumulated as it is integrated

@@ -228,7 +228,7 @@ def metrics_kernels(sizes=(1000,), duration: float = 1.0) -> dict:
     The robots of :func:`batch_throughput`, in both maths modes. ``metrics_kernel`` times
     :func:`nftsm.kernel.rk4.rk4_robots_metrics` (each robot's whole run in one ``prange``
     iteration); ``lockstep`` times :func:`nftsm.kernel.lockstep.rk4_lockstep_metrics` (chunks of
-    :data:`~nftsm.kernel.lockstep.LANES` robots in lockstep, the chunks shared by numba's number of threads)
+    :data:`~nftsm.kernel.lockstep.LANES` robots in lockstep, the chunks on numba's number of threads)
     on the same arrays, which give the same bits. Best of 3; per core is the rate over numba's
     threads. ``lockstep_over_metrics_kernel`` is the ratio of the two, per mode and size.
     """
