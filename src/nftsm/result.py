@@ -188,8 +188,11 @@ class Result:
 
 def csv_rows(block: np.ndarray) -> str:
     """The rows of a 2-D float array as CSV lines, each value as its ``repr``: the shortest
-    decimal that reads back to the same bits (``nan``, ``inf``, ``-0.0`` included)."""
-    return "".join(",".join(map(repr, row)) + "\n" for row in block.tolist())
+    decimal that reads back to the same bits (``nan``, ``inf``, ``-0.0`` included), written by
+    compiled code (:func:`nftsm.kernel.float_repr.csv_text`)."""
+    from nftsm.kernel.float_repr import csv_text
+
+    return csv_text(block)
 
 
 def _write_named(stage: Path, folder: Path, name: str, chunks) -> None:
