@@ -117,6 +117,52 @@ def test_tuner_without_a_browser_runs_both_laws_and_keeps_the_last_good_result(r
     assert tuner.run_count == 4 and "controller.smc.k" in tuner.fields and "controller.pi_smc.k" not in tuner.fields
 
 
+def test_collapsed_sections_get_their_controls_when_shown_and_keep_their_values_meanwhile(run, monkeypatch):
+    """A collapsed section's fields hold the values their widgets would start at (the URL's or the
+    scenario's); its widgets are made when it opens, or when one of its values is refused."""
+    from nftsm.app.ui import Tuner
+
+    run("paper-sine")
+    built = Tuner("paper-sine")
+    for card, _ in built.sections:
+        card.collapsed = False
+    assert all(field.widget is not None for field in built.fields.values())
+
+    monkeypatch.setattr(Tuner, "_query", staticmethod(lambda: {"initial_error.speed.0": "0.5", "simulation.duration": "2"}))
+    tuner = Tuner("paper-sine")
+    shown = {card.title: bool(card.objects) for card, _ in tuner.sections}
+    assert shown == {card.title: not card.collapsed for card, _ in tuner.sections} and sum(shown.values()) == 1
+    unbuilt = [field for field in tuner.fields.values() if field.widget is None]
+    assert len(unbuilt) == sum(len(fields) for card, fields in tuner.sections if card.collapsed) > 20
+    assert tuner.fields["simulation.duration"].value == 2.0 and tuner.last_good["results"][0].t[-1] == 2.0
+    expected = {**built.values(), "initial_error.speed.0": 0.5, "simulation.duration": 2.0}
+    assert tuner.values() == expected  # the same values as made widgets would give
+
+    card, fields = next((card, fields) for card, fields in tuner.sections if fields[0].spec.key.startswith("simulation."))
+    card.collapsed = False
+    assert card.objects and all(field.widget is not None for field in fields)
+    runs = tuner.run_count
+    tuner.fields["simulation.duration"].widget.value = 1.0
+    assert tuner.run_count == runs + 1 and tuner.last_good["results"][0].t[-1] == 1.0  # one run per change
+
+    monkeypatch.setattr(Tuner, "_query", staticmethod(lambda: {"simulation.duration": "-1"}))
+    refused = Tuner("paper-sine")
+    card, fields = next((card, fields) for card, fields in refused.sections if fields[0].spec.key.startswith("simulation."))
+    assert not card.collapsed and "got duration=-1" in refused.fields["simulation.duration"].error.object
+    assert "last valid run" in refused.banner.object
+
+
+def test_a_law_field_change_runs_the_laws_once(run):
+    from nftsm.app.ui import Tuner
+
+    run("paper-sine")
+    tuner = Tuner("paper-sine")
+    runs = tuner.run_count
+    law_field = next(field for key, field in tuner.fields.items() if key.startswith("controller.nftsm."))
+    law_field.widget.value = law_field.widget.value * 1.1 if isinstance(law_field.value, float) else law_field.widget.value
+    assert tuner.run_count == runs + 1
+
+
 # -- the page in a real browser -----------------------------------------------------------------
 def _free_port() -> int:
     with socket.socket() as s:

@@ -47,49 +47,83 @@ def _parse(spec: FieldSpec, raw: str) -> Any:
     return raw
 
 
-class Field:
-    """One control: its widget, a help icon and the pane beside it where its validation message shows."""
+def _widget_value(spec: FieldSpec, value: Any) -> Any:
+    """The value a control of ``spec`` starts at, given the scenario's or the URL's ``value``: a
+    slider's number (its range's start for a non-finite number), a text box's number (or its text,
+    which the schema refuses with its message), a choice, a flag."""
+    if spec.kind in ("float", "int") and spec.finite:
+        number = float(value)
+        number = number if math.isfinite(number) else spec.soft_range[0]
+        return int(number) if spec.kind == "int" else number
+    if spec.kind in ("float", "int"):
+        return _number_or_text(str(value))
+    return bool(value) if spec.kind == "bool" else value
 
-    def __init__(self, spec: FieldSpec, value: Any = None):
+
+def _number_or_text(text: str) -> Any:
+    try:
+        return float(text)
+    except ValueError:
+        return text  # refused by the schema, with its message
+
+
+class Field:
+    """One control: its widget, a help icon and the pane beside it where its validation message shows.
+
+    The widgets are made by :meth:`build`, when the field's section is first shown; until then
+    the field holds the value its widget would start at (:func:`_widget_value`) and its message.
+    ``on_change`` is called with the widget's value events.
+    """
+
+    def __init__(self, spec: FieldSpec, value: Any = None, on_change=None):
         self.spec = spec
-        value = spec.default if value is None else value
+        self.initial = _widget_value(spec, spec.default if value is None else value)
+        self.on_change = on_change
+        self.message = ""
+        self.widget = self.help = self.error = self.view = None
+
+    def build(self):
+        """The field's row (widget, help, message), made on the first call."""
+        if self.view is not None:
+            return self.view
+        spec, value = self.spec, self.initial
         common = {"label": spec.label, "css_classes": [_css_key(spec.key)], "width": 230}
         if spec.kind in ("float", "int") and spec.finite:
             start, end = spec.soft_range
-            value_f = float(value) if math.isfinite(float(value)) else start
-            start, end = min(start, value_f), max(end, value_f)
+            start, end = min(start, value), max(end, value)
             if spec.kind == "int":
-                self.widget = pn.widgets.EditableIntSlider(start=int(start), end=int(end), step=1, value=int(value), **common)
+                self.widget = pn.widgets.EditableIntSlider(start=int(start), end=int(end), step=1, value=value, **common)
             else:
                 step = (end - start) / 200 if end > start else 0.01
-                self.widget = pn.widgets.EditableFloatSlider(start=start, end=end, step=step, value=value_f,
+                self.widget = pn.widgets.EditableFloatSlider(start=start, end=end, step=step, value=value,
                                                              format="0[.]000000", **common)
         elif spec.kind in ("float", "int"):  # a non-finite default (inf): a text box that takes 'inf'
             self.widget = pn.widgets.TextInput(value=str(value), **common)
         elif spec.kind == "choice":
             self.widget = pn.widgets.Select(options=list(spec.options), value=value, **common)
         else:
-            self.widget = pn.widgets.Checkbox(value=bool(value), **common)
+            self.widget = pn.widgets.Checkbox(value=value, **common)
         rule = f" Rule: {spec.rule}." if spec.rule else ""
         valid = f" Valid range: {spec.range_text()}." if spec.kind in ("float", "int") else ""
         self.help = pn.widgets.TooltipIcon(value=f"{spec.key}: {spec.help}{rule}{valid}")
-        self.error = pn.pane.HTML("", css_classes=["nftsm-error-pane"], width=260, margin=(0, 4))
+        self.error = pn.pane.HTML(self.message, css_classes=["nftsm-error-pane"], width=260, margin=(0, 4))
         self.view = pn.Row(self.widget, self.help, self.error)
+        if self.on_change is not None:
+            self.widget.param.watch(self.on_change, "value")
+        return self.view
 
     @property
     def value(self) -> Any:
-        value = self.widget.value
+        if self.widget is None:
+            return self.initial
         if isinstance(self.widget, pn.widgets.TextInput):
-            try:
-                return float(value)
-            except ValueError:
-                return value  # refused by the schema, with its message
-        return value
+            return _number_or_text(self.widget.value)
+        return self.widget.value
 
     def show_error(self, message: str | None) -> None:
-        text = "" if not message else (f'<div class="nftsm-error" data-key="{self.spec.key}">{html.escape(message)}</div>')
-        if self.error.object != text:
-            self.error.object = text
+        self.message = "" if not message else (f'<div class="nftsm-error" data-key="{self.spec.key}">{html.escape(message)}</div>')
+        if self.error is not None and self.error.object != self.message:
+            self.error.object = self.message
 
 
 class Tuner:
@@ -109,10 +143,13 @@ class Tuner:
             for i in range(2)
         ]
         self.fields: dict[str, Field] = {}
-        sections = []
+        self.sections: list[tuple[pn.Card, list[Field]]] = []  # the scenario's sections: their controls are made when shown
         for section, specs in scenario_specs(self.base).items():
-            column = [self._field(spec, query).view for spec in specs]
-            sections.append(pn.Card(*column, title=SECTION_TITLES[section], collapsed=section not in ("kinematic",), width=560))
+            card = pn.Card(title=SECTION_TITLES[section], collapsed=section != "kinematic", width=560)
+            self.sections.append((card, [self._field(spec, query) for spec in specs]))
+            card.param.watch(lambda event, shown=len(self.sections) - 1: self._show_section(shown), "collapsed")
+            if not card.collapsed:
+                self._show_section(len(self.sections) - 1)
         self.law_cards = [pn.Card(title="", width=560) for _ in range(2)]
         for i in range(2):
             self._fill_law_card(i, query)
@@ -128,11 +165,9 @@ class Tuner:
                                     css_classes=["nftsm-download-csv"]),
         )
         self._build_monte_carlo()
-        controls = pn.Column(pn.Row(*self.law_select), *self.law_cards, *sections, width=580)
+        controls = pn.Column(pn.Row(*self.law_select), *self.law_cards, *(card for card, _ in self.sections), width=580)
         main = pn.Column(self.banner, self.status, self.metrics, self.downloads, self.figures, self.mc_view)
         self.view = pn.Row(controls, main, stylesheets=[CSS])
-        for field in self.fields.values():
-            field.widget.param.watch(self._changed, "value")
         self.update()
         if pn.state.curdoc is not None:
             pn.state.add_periodic_callback(self._poll, period=POLL_MS)
@@ -150,11 +185,17 @@ class Tuner:
         if spec.key in query:
             try:
                 value = _parse(spec, query[spec.key])
-            except ValueError:
+            except (ValueError, OverflowError):  # not a number, or an int field given inf
                 value = None
-        field = Field(spec, value)
+        field = Field(spec, value, on_change=self._changed)
         self.fields[spec.key] = field
         return field
+
+    def _show_section(self, index: int) -> None:
+        """Make the controls of a scenario section once it is shown (a collapsed Card is only its title)."""
+        card, fields = self.sections[index]
+        if not card.collapsed and not card.objects:
+            card.objects = [field.build() for field in fields]
 
     @property
     def laws(self) -> tuple[str, str]:
@@ -170,9 +211,7 @@ class Tuner:
             if spec.key in self.fields:  # the other side shows the same law: one set of fields, shown on both sides
                 views.append(pn.pane.HTML(f"<i>{spec.key}: set under law {'BA'[i]}</i>"))
                 continue
-            field = self._field(spec, query)
-            field.widget.param.watch(self._changed, "value")
-            views.append(field.view)
+            views.append(self._field(spec, query).build())
         card = self.law_cards[i]
         card.title = f"Law {'AB'[i]}: {law} settings [controller.{law}]"
         card.objects = views or [pn.pane.HTML("<i>no settings</i>")]
@@ -242,6 +281,9 @@ class Tuner:
         placed, rest = place_problems(problems, list(self.fields))
         for key, field in self.fields.items():
             field.show_error(placed.get(key))
+        for card, fields in self.sections:  # a message in a collapsed section opens it
+            if card.collapsed and any(field.message for field in fields):
+                card.collapsed = False
         if problems:
             lines = "".join(f"<li>{html.escape(loc or 'scenario')}: {html.escape(msg)}</li>" for loc, msg in rest.items())
             self.banner.object = ('<div class="nftsm-invalid" style="color:#b00020">Invalid settings: the plots and metrics '
