@@ -151,6 +151,11 @@ def test_collapsed_sections_get_their_controls_when_shown_and_keep_their_values_
     assert not card.collapsed and "got duration=-1" in refused.fields["simulation.duration"].error.object
     assert "last valid run" in refused.banner.object
 
+    monkeypatch.setattr(Tuner, "_query", staticmethod(lambda: {"controller.nftsm.p": "inf", "disturbance.noise_seed": "1e400"}))
+    infinite = Tuner("paper-sine")  # an int field given inf in the URL keeps its default
+    assert infinite.fields["controller.nftsm.p"].value == built.fields["controller.nftsm.p"].value
+    assert infinite.fields["disturbance.noise_seed"].value == built.fields["disturbance.noise_seed"].value
+
 
 def test_a_law_field_change_runs_the_laws_once(run):
     from nftsm.app.ui import Tuner
