@@ -151,37 +151,21 @@ def shortest_decimal(mantissa_bits, exponent_bits):
                 vp -= 1
         elif q < 63:
             vr_trailing_zeros = (mv & ((1 << q) - 1)) == 0
+    # remove digits while the interval holds a shorter decimal, and then, if the lower bound
+    # itself ends in zeros (and is inside), while it does; one loop for Ryu's common and general cases
     removed = 0
     last_removed = 0
-    if vm_trailing_zeros or vr_trailing_zeros:
-        while vp // 10 > vm // 10:
-            vm_trailing_zeros &= vm % 10 == 0
-            vr_trailing_zeros &= last_removed == 0
-            last_removed = vr % 10
-            vr //= 10
-            vp //= 10
-            vm //= 10
-            removed += 1
-        if vm_trailing_zeros:
-            while vm % 10 == 0:
-                vr_trailing_zeros &= last_removed == 0
-                last_removed = vr % 10
-                vr //= 10
-                vp //= 10
-                vm //= 10
-                removed += 1
-        if vr_trailing_zeros and last_removed == 5 and vr % 2 == 0:
-            last_removed = 4  # exactly halfway: round to even
-        round_up = (vr == vm and (not accept_bounds or not vm_trailing_zeros)) or last_removed >= 5
-    else:
-        round_up = False
-        while vp // 10 > vm // 10:
-            round_up = vr % 10 >= 5
-            vr //= 10
-            vp //= 10
-            vm //= 10
-            removed += 1
-        round_up = vr == vm or round_up
+    while vp // 10 > vm // 10 or (vm_trailing_zeros and vm % 10 == 0):
+        vm_trailing_zeros &= vm % 10 == 0
+        vr_trailing_zeros &= last_removed == 0
+        last_removed = vr % 10
+        vr //= 10
+        vp //= 10
+        vm //= 10
+        removed += 1
+    if vr_trailing_zeros and last_removed == 5 and vr % 2 == 0:
+        last_removed = 4  # exactly halfway: round to even
+    round_up = (vr == vm and (not accept_bounds or not vm_trailing_zeros)) or last_removed >= 5
     digits = vr + (1 if round_up else 0)
     while digits % 10 == 0:
         digits //= 10
