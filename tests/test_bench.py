@@ -57,6 +57,18 @@ def test_fresh_process_and_monte_carlo_benchmarks_run_the_commands():
     assert 0.02 < measured["peak_rss_gb"] < 4 and 0.02 < measured["peak_tree_pss_gb"] < 4  # a Python process with numba, not the parent's size
 
 
+def test_the_monte_carlo_warms_up_with_what_it_measures(monkeypatch):
+    """The sweep before the timed one has its runs up to 128: the lockstep kernel's compile for a
+    large sweep, no lockstep compile for a small one (whose runs go one by one)."""
+    from nftsm.studies import bench
+
+    limits = []
+    monkeypatch.setattr(bench, "_measured", lambda arguments: limits.append(arguments[arguments.index("--limit") + 1]) or {"seconds": 1.0})
+    bench.monte_carlo(runs=4, workers=(None,))
+    bench.monte_carlo(runs=10_000, workers=(None, 2))
+    assert limits == ["4", "4", "128", "10000", "10000"]
+
+
 def test_scalar_floor_times_the_counted_mix():
     from nftsm.studies.bench import PAPER_SINE_CALLS_PER_STEP, scalar_floor
 

@@ -357,7 +357,8 @@ def monte_carlo(runs: int = 10_000, workers: tuple[int | None, ...] = (None, 2))
     """The shipped ``paper-monte-carlo`` sweep of ``runs`` runs, in process and on ``workers`` Dask workers.
 
     Each is a fresh process running ``nftsm sweep paper-monte-carlo --limit runs --no-figures
-    --quiet`` (caches warm: a 128-run sweep first, which compiles the lockstep kernel). Reported per mode: wall time of the sweep
+    --quiet``, caches warm: a sweep of ``min(runs, 128)`` runs first compiles what the measured
+    one runs (the lockstep kernel from 64 runs; fewer run one by one). Reported per mode: wall time of the sweep
     command inside that process, runs per second, the process's peak resident memory
     (``peak_rss_gb``, GiB: the kernel's ``VmHWM`` of the process) and the peak proportional set
     size of the process and its children together (``peak_tree_pss_gb``: with Dask, the main
@@ -365,7 +366,7 @@ def monte_carlo(runs: int = 10_000, workers: tuple[int | None, ...] = (None, 2))
     """
     out: dict = {"runs": runs}
     with tempfile.TemporaryDirectory(prefix="nftsm-bench-") as folder:
-        warm = ["sweep", "paper-monte-carlo", "--limit", "128", "--out", str(Path(folder) / "warm"), "--no-figures", "--quiet"]
+        warm = ["sweep", "paper-monte-carlo", "--limit", str(min(runs, 128)), "--out", str(Path(folder) / "warm"), "--no-figures", "--quiet"]
         _measured(warm)
         for count in workers:
             name = "in_process" if count is None else f"workers_{count}"
