@@ -10,6 +10,7 @@
 
 from __future__ import annotations
 
+import functools
 import types
 import typing
 from typing import Any
@@ -67,13 +68,20 @@ def refuse_booleans(model: type, data: Any) -> Any:
     if not isinstance(data, dict):
         return data
     problems = []
-    for name, info in model.model_fields.items():
-        if name in data and _numeric(info.annotation) and _has_boolean(data[name]):
-            kind = "an integer" if info.annotation is int else "a number"
+    for name, kind in _numeric_fields(model):
+        if name in data and _has_boolean(data[name]):
             problems.append((name, f"must be {kind}, not a boolean (true/false are not numbers); got {name}={shown(data[name])}"))
     if problems:
         raise NestedFieldErrors(problems)
     return data
+
+
+@functools.cache
+def _numeric_fields(model: type) -> tuple[tuple[str, str], ...]:
+    """``(name, "an integer" or "a number")`` of each numeric field of ``model``: its annotations
+    read once per model class, not once per validation."""
+    return tuple((name, "an integer" if info.annotation is int else "a number")
+                 for name, info in model.model_fields.items() if _numeric(info.annotation))
 
 
 from pydantic import BaseModel, ConfigDict, ValidationError, model_validator  # noqa: E402
