@@ -76,29 +76,11 @@ def floor_loop(theta, e1, e2, phase, out, steps, dt):
 def kernel_rate() -> float:
     """The lockstep metrics kernel on one thread, robot-steps/s (``bench/lockstep_width.py``'s robots)."""
     sys.path.insert(0, str(Path(__file__).resolve().parent))
-    from bench_lockstep import robots
+    from lockstep_width import metrics_kernel_call
 
-    from nftsm.kernel import layout as L
-    from nftsm.kernel import lockstep
-    from nftsm.kernel.online_metrics import RUN_METRICS
-    from nftsm.metrics import run_settings
-    from nftsm.simulation import batch
-
-    count = 1024
-    scenarios = robots(count, 1.0, {"simulation.math": "fast"})
-    (key, members), = list(batch._compiled_groups(scenarios, lambda index, scenario: None))
-    _, p_len, n_len, n_steps, _ = key
-    params, states0 = batch._chunk_inputs(members, p_len, n_len)
-    shape = lockstep.lane_shape(params[0], scenarios[0].controller.law)
-    settings = np.array([run_settings(p[L.P_DT], 0.0, n_steps * p[L.P_DT], 1e-2, 1e-3, 1e-3, n_steps + 1)
-                         for p in params]).reshape(count, 4)
-    outputs = (np.empty((count, RUN_METRICS)), np.zeros(count, np.int64), np.zeros(count, np.int64), np.empty((count, n_len)))
-
-    def run():
-        lockstep.rk4_lockstep_metrics(shape, params, states0, n_steps, settings, *outputs)
-
+    run, robot_steps = metrics_kernel_call("fast")
     run()
-    return count * n_steps / best_time(run, 5)
+    return robot_steps / best_time(run, 5)
 
 
 def main(argv: list[str]) -> None:

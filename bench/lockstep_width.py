@@ -49,11 +49,9 @@ def forced_width(width: int):
     return lane_vector_width
 
 
-def main(argv: list[str]) -> None:
-    width = int(argv[0]) if argv else 0
-    math_mode = argv[1] if len(argv) > 1 else "fast"
-    lockstep.lane_vector_width = forced_width(width)
-    count = 1024
+def metrics_kernel_call(math_mode: str = "fast", count: int = 1024):
+    """``(run, robot_steps)``: a call of :func:`nftsm.kernel.lockstep.rk4_lockstep_metrics` on
+    ``count`` paper-sine robots of 1 s (``bench/bench_lockstep.py``'s) and the robot-steps it makes."""
     scenarios = robots(count, 1.0, {"simulation.math": math_mode})
     (key, members), = list(batch._compiled_groups(scenarios, lambda index, scenario: None))
     _, p_len, n_len, n_steps, _ = key
@@ -66,15 +64,24 @@ def main(argv: list[str]) -> None:
     def run():
         lockstep.rk4_lockstep_metrics(shape, params, states0, n_steps, settings, *outputs)
 
+    run.metrics = outputs[0]
+    return run, count * n_steps
+
+
+def main(argv: list[str]) -> None:
+    width = int(argv[0]) if argv else 0
+    math_mode = argv[1] if len(argv) > 1 else "fast"
+    lockstep.lane_vector_width = forced_width(width)
+    run, robot_steps = metrics_kernel_call(math_mode)
     started = time.perf_counter()
     run()
     print(f"first call (compile or cache load, and a run): {time.perf_counter() - started:.1f} s")
     for threads in sorted({1, numba.config.NUMBA_NUM_THREADS}):
         numba.set_num_threads(threads)
-        rate = count * n_steps / best_time(run, 5)
+        rate = robot_steps / best_time(run, 5)
         print(f"width {width or 'LLVM'}, {math_mode}, {threads} thread(s): {rate / 1e6:.3f} M robot-steps/s, "
               f"{rate / threads / 1e6:.3f} M per core")
-    np.save(f"lockstep_width_{width}_{math_mode}.npy", outputs[0])
+    np.save(f"lockstep_width_{width}_{math_mode}.npy", run.metrics)
     print(f"machine: {machine()}")
 
 
