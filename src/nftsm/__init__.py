@@ -31,6 +31,7 @@ _EXPORTS = {
     "Controller": "nftsm.simulation.component",
     "Plant": "nftsm.simulation.component",
     "register_law": "nftsm.control.registry",
+    "register_tracker": "nftsm.control.tracking",
     "Law": "nftsm.control.registry",
     "LawSettings": "nftsm.control.settings",
 }

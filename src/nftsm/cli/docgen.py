@@ -129,8 +129,9 @@ def readme_scenario_summary() -> str:
             kinds = [*([f'"{model.nothing}"'] if getattr(model, "nothing", None) else []), *(f'"{kind}"' for kind in registry.names())]
             many = " or a list of them (summed)" if getattr(model, "many", False) else ""
             tables = "; ".join(f"`[{name}.{kind}]` " + ", ".join(f"`{sub}`" for sub in registry.get(kind).settings.model_fields)
-                               for kind in registry.names())
-            fields[0] = f"`kind` = {' | '.join(kinds)}{many} or a registered kind, and the table of each kind's fields: {tables}"
+                               for kind in registry.names() if registry.get(kind).settings.model_fields)
+            own = "".join(f", {field}" for field in fields[1:])
+            fields = [f"`kind` = {' | '.join(kinds)}{many} or a registered kind{own}, and the table of each kind's fields: {tables}"]
         if name == "controller":
             laws = [law for law in law_names() if get_law(law).speed_loop.__module__.startswith("nftsm.")]
             fields[0] = "`kind` = " + " | ".join(f'"{law}"' for law in laws) + " or a registered law"

@@ -93,13 +93,20 @@ def check_exportable(scenario: Scenario) -> None:
         Sensor noise (``sensor.*`` standard deviations > 0): the Python controller draws it from
         numba's Mersenne-Twister generator, whose state lives in the Python runtime; the
         embedded controller reads a real sensor, which has its own noise. A law that is
-        plain Python (not numba-compiled) cannot be compiled into C.
+        plain Python (not numba-compiled) cannot be compiled into C. A kinematic tracker other than
+        eq (7) (it searches the reference and may allocate).
     """
     if scenario.sensor.enabled:
         raise ScenarioError(
             "export-controller: the scenario has sensor noise (sensor.pose_std / sensor.speed_std > 0); the C controller "
             "reads a real sensor and draws no noise of its own. Export the scenario without it "
             "(e.g. --set sensor.pose_std=[0,0,0] --set sensor.speed_std=[0,0])"
+        )
+    tracker = scenario.kinematic.tracker
+    if not tracker.closed_form_rate:
+        raise ScenarioError(
+            f"export-controller: the kinematic tracker {tracker.name!r} is exported only by the Python Controller; the C "
+            "controller carries the back-stepping law of eq (7) (kinematic.kind='backstepping')"
         )
     law = scenario.controller.law
     if not law.compiled:
@@ -141,7 +148,7 @@ def _memory(scenario: Scenario) -> _Memory:
 
 
 def _checked_step(scenario: Scenario, output: str, precision: str):
-    """The run's functions ``(law, reference, disturbance)`` (numba functions, compiled into the
+    """The run's functions ``(law, reference, disturbance, tracker)`` (numba functions, compiled into the
     entries and inlined: :func:`nftsm.kernel.kinds.loop_functions`) and
     :func:`~nftsm.kernel.component.controller_step`, in ``precision``, after the checks."""
     from nftsm.jit.precision import single_precision
@@ -153,11 +160,12 @@ def _checked_step(scenario: Scenario, output: str, precision: str):
     if precision not in PRECISIONS:
         raise ScenarioError(f"export-controller: precision must be one of {', '.join(PRECISIONS)}; got {precision!r}")
     check_exportable(scenario)
-    law, reference, disturbance = loop_functions(scenario)
+    law, reference, disturbance, tracker = loop_functions(scenario)
     if precision == "single":  # libm's float functions in both modes (nftsm.jit.mathmode)
-        functions = (single_precision(scenario.controller.law.speed_loop), single_precision(reference), single_precision(disturbance))
+        functions = (single_precision(scenario.controller.law.speed_loop), single_precision(reference), single_precision(disturbance),
+                     single_precision(tracker))
         return functions, single_precision(controller_step)
-    return (law, reference, disturbance), controller_step
+    return (law, reference, disturbance, tracker), controller_step
 
 
 def in_process_controller(scenario: Scenario, output: str = "torque", precision: str = "double"):
@@ -168,7 +176,7 @@ def in_process_controller(scenario: Scenario, output: str = "torque", precision:
     the code) and called from Python. A check of the C object (they must agree bit for bit)
     and, in single precision, the way to measure a float32 controller in a Python loop.
     """
-    (law, reference, disturbance), step_function = _checked_step(scenario, output, precision)
+    kinds, step_function = _checked_step(scenario, output, precision)
     layout = _memory(scenario)
     dtype = DTYPES[precision]
     params = layout.params.astype(dtype)
@@ -180,7 +188,7 @@ def in_process_controller(scenario: Scenario, output: str = "torque", precision:
     def step(t, pose, speeds):
         x, y, theta = (dtype(value) for value in pose)
         v, w = (dtype(value) for value in speeds)
-        out1, out2, _ = step_function((law, reference, disturbance), dtype(t), x, y, theta, v, w, params, work, queue, code)
+        out1, out2, _ = step_function(kinds, dtype(t), x, y, theta, v, w, params, work, queue, code)
         return out1, out2
 
     return step
@@ -210,7 +218,7 @@ def compile_controller(scenario: Scenario, output: str = "torque", precision: st
     """
     from numba import carray, cfunc, intc, types
 
-    (law, reference, disturbance), step_function = _checked_step(scenario, output, precision)
+    kinds, step_function = _checked_step(scenario, output, precision)
     layout = _memory(scenario)
     real = NUMBA_TYPES[precision]
     total = layout.total
@@ -231,7 +239,6 @@ def compile_controller(scenario: Scenario, output: str = "torque", precision: st
         p = carray(pose, (3,))
         s = carray(speeds, (2,))
         out = carray(command, (2,))
-        kinds = (law, reference, disturbance)  # the closure's numba functions, compiled into the entry
         out1, out2, _ = step_function(kinds, t, p[0], p[1], p[2], s[0], s[1], PARAMS, work, queue, code)
         out[0] = out1
         out[1] = out2

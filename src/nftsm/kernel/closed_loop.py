@@ -4,7 +4,7 @@ Everything here is compiled by numba on first use and called by every simulation
 fixed-step kernel, ``solve_ivp``, batches, the MuJoCo plant), so each equation exists once.
 Parameters and state are flat arrays laid out by :mod:`nftsm.kernel.layout`; ``signals`` buffers have
 length :data:`nftsm.kernel.layout.SIGNAL_BUFFER`; ``kinds`` is the run's tuple of functions
-``(law, reference, disturbance)`` of :mod:`nftsm.kernel.kinds`.
+``(law, reference, disturbance, tracker)`` of :mod:`nftsm.kernel.kinds`.
 """
 
 from __future__ import annotations
@@ -238,6 +238,29 @@ def speed_errors(x, y, theta, cos_theta, sin_theta, v, w, reference, k1, k2, k3,
 
 
 @compiled
+def tracked_speed_errors(tracker, t, x, y, theta, cos_theta, sin_theta, v, w, reference, params, ideal_velocity):
+    """:func:`speed_errors` with the command and its rate from the run's tracker function
+    (``kinds[3]``, :mod:`nftsm.kernel.kinds`) instead of eq (7): pose error (5), the tracker's
+    ``(v_c, w_c, v_c', w_c')`` at the measured pose and speeds, and the speed error (13)."""
+    x_r, y_r, theta_r, v_r, w_r, v_r_rate, w_r_rate = reference
+    x_e, y_e, theta_e = pose_error_with_trig(x, y, theta, cos_theta, sin_theta, x_r, y_r, theta_r)
+    measured = stack_vector_like(5, t)
+    measured[0] = x
+    measured[1] = y
+    measured[2] = theta
+    measured[3] = v
+    measured[4] = w
+    out = stack_vector_like(4, t)
+    tracker(t, measured, params, out)
+    v_c = out[0]
+    w_c = out[1]
+    if ideal_velocity:
+        v = v_c
+        w = w_c
+    return x_e, y_e, theta_e, v_c, w_c, v, w, v - v_c, w - w_c, out[2], out[3]
+
+
+@compiled
 def commanded_torques(acc1, acc2, delta_hat1, delta_hat2, R, r, m, I, limit):
     """The model inversion of eq (19), ``tau = E^-1 (V_c' + e*' - delta_hat)``, then the torque
     limit: returns ``(tau1_cmd, tau2_cmd, tau1, tau2)``, the commanded and the applied torques.
@@ -260,16 +283,16 @@ def control_law_with_trig(kinds, t, reference, x, y, theta, cos_theta, sin_theta
                           controller_rate, signals):
     """Evaluate the scenario's control law at one instant.
 
-    Reference sample, pose error (5), kinematic law (7), speed error (13), the rate of ``V_c``
-    with eq (6), the estimator (20)-(23)/(25), the speed-loop law of the scenario (the paper's
+    Reference sample, pose error (5), kinematic law (7) (or the scenario's kinematic tracker,
+    :func:`tracked_speed_errors`), speed error (13), the rate of ``V_c`` with eq (6), the estimator (20)-(23)/(25), the speed-loop law of the scenario (the paper's
     NFTSM (17) or any law of :mod:`nftsm.control.registry`), the disturbance observer when the
     law runs with one, the model inversion ``E^-1`` of eq (19) and the torque limit.
 
     Parameters
     ----------
     kinds : tuple
-        The run's functions ``(law, reference, disturbance)`` (:mod:`nftsm.kernel.kinds`); the
-        speed-loop law is ``kinds[0]``.
+        The run's functions ``(law, reference, disturbance, tracker)`` (:mod:`nftsm.kernel.kinds`); the
+        speed-loop law is ``kinds[0]``, the kinematic tracker ``kinds[3]`` (called unless it is eq (7)).
     t : float
         Time (s).
     reference : tuple of float
@@ -296,10 +319,14 @@ def control_law_with_trig(kinds, t, reference, x, y, theta, cos_theta, sin_theta
     """
     x_r, y_r, theta_r, v_r, w_r, v_r_rate, w_r_rate = reference
     ideal_velocity = params[L.P_IDEAL_VELOCITY] != 0.0
-    x_e, y_e, theta_e, v_c, w_c, v, w, e1, e2, v_c_rate, w_c_rate = speed_errors(
-        x, y, theta, cos_theta, sin_theta, v, w, reference, params[L.P_K1], params[L.P_K2], params[L.P_K3],
-        params[L.P_VC_RATE_EXACT], ideal_velocity, params[L.P_MATH] == L.MATH_FAST,
-    )
+    if params[L.P_TRACKER] == L.TRACKER_CLOSED_FORM:
+        x_e, y_e, theta_e, v_c, w_c, v, w, e1, e2, v_c_rate, w_c_rate = speed_errors(
+            x, y, theta, cos_theta, sin_theta, v, w, reference, params[L.P_K1], params[L.P_K2], params[L.P_K3],
+            params[L.P_VC_RATE_EXACT], ideal_velocity, params[L.P_MATH] == L.MATH_FAST,
+        )
+    else:
+        x_e, y_e, theta_e, v_c, w_c, v, w, e1, e2, v_c_rate, w_c_rate = tracked_speed_errors(
+            kinds[3], t, x, y, theta, cos_theta, sin_theta, v, w, reference, params, ideal_velocity)
 
     nodes = int(params[L.P_NODES])
     z = 2 * nodes  # the disturbance observer's states

@@ -7,8 +7,8 @@ state vector. Every index is named here and nowhere else, so the builder
 Parameter vector: the fixed fields of :data:`FIXED_FIELDS`, in order, then the variable-length
 blocks of :data:`BLOCKS`, each located by two fixed fields ``P_<BLOCK>_OFFSET`` and
 ``P_<BLOCK>_LENGTH``: the RBF centres (``2 * nodes * inputs``), the reference kind's block, the
-disturbance kinds' blocks (:mod:`nftsm.kernel.kinds`) and the speed-loop law's lowered settings
-(:mod:`nftsm.control.registry`). The module's constants ``P_<NAME>`` (``P_K1``, ``P_LAW_OFFSET``)
+disturbance kinds' blocks (:mod:`nftsm.kernel.kinds`), the speed-loop law's lowered settings
+(:mod:`nftsm.control.registry`) and the kinematic tracker's (:mod:`nftsm.control.tracking`). The module's constants ``P_<NAME>`` (``P_K1``, ``P_LAW_OFFSET``)
 are made from the declaration below, the index of each name in it.
 
 State vector (per robot)::
@@ -66,6 +66,7 @@ FIXED_FIELDS = (
     ("DELAY_SAMPLES", "command delay in samples"),
     ("STATE_BOUND", "a state beyond this magnitude stops the run"),
     ("MATH", "maths of the hot transcendentals: MATH_LIBM or MATH_FAST"),
+    ("TRACKER", "kinematic tracker: TRACKER_CLOSED_FORM (eq (7) inline) or TRACKER_FUNCTION (the run's tracker function)"),
 )
 
 #: The variable-length blocks after the fixed fields, in order: ``(name, what it holds)``.
@@ -74,6 +75,7 @@ BLOCKS = (
     ("REFERENCE", "the reference kind's lowered settings"),
     ("DISTURBANCE", "the disturbance kinds' boundaries, then their lowered settings"),
     ("LAW", "the speed-loop law's lowered settings"),
+    ("TRACKER", "the kinematic tracker's lowered settings"),
 )
 
 PARAMETER_NAMES = tuple(name for name, _ in FIXED_FIELDS) + tuple(
@@ -95,6 +97,9 @@ PLANT_CODES = {"reduced": PLANT_REDUCED, "full": PLANT_FULL, "mujoco": PLANT_RED
 PLANT_DIM_REDUCED = 5
 PLANT_DIM_FULL = 6
 OBSERVER_STATES = 2  # the disturbance observer's z1, z2 (zero and unused when it is off)
+
+TRACKER_CLOSED_FORM = 0
+TRACKER_FUNCTION = 1
 
 EST_NONE = 0
 EST_RBF = 1

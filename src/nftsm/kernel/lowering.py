@@ -14,7 +14,7 @@ from nftsm.control.kinematic import backstepping_velocity
 from nftsm.control.rbf import KERNEL_CODES
 from nftsm.dynamics.disturbances import get_disturbance
 from nftsm.kernel import layout as L
-from nftsm.kernel.kinds import disturbance_block, disturbance_module
+from nftsm.kernel.kinds import disturbance_block, disturbance_module, tracker_module
 from nftsm.scenario.schema import Scenario
 
 
@@ -47,6 +47,7 @@ def parameter_blocks(scenario: Scenario) -> dict[str, np.ndarray]:
         "REFERENCE": scenario.reference.record.block(scenario.reference.settings),
         "DISTURBANCE": disturbance_block([get_disturbance(kind).block(dist.settings_of(kind)) for kind in dist.kinds]),
         "LAW": np.asarray(law.lower(scenario.controller.settings), dtype=float).reshape(-1),
+        "TRACKER": scenario.kinematic.tracker.block(scenario.kinematic.settings, scenario),
     }
 
 
@@ -105,6 +106,7 @@ def build_parameters(scenario: Scenario) -> np.ndarray:
         L.P_DELAY_SAMPLES: sim.delay_samples,
         L.P_STATE_BOUND: sim.state_bound,
         L.P_MATH: L.MATH_CODES[sim.math],
+        L.P_TRACKER: L.TRACKER_CLOSED_FORM if scenario.kinematic.tracker.closed_form_rate else L.TRACKER_FUNCTION,
     }
     for i, code in enumerate(est.inputs):
         values[L.P_EST_INPUT_0 + i] = L.ESTIMATOR_INPUT_CODES[code]
@@ -136,7 +138,8 @@ def initial_state(scenario: Scenario, params: np.ndarray) -> np.ndarray:
     The pose error ``(x_e, y_e, theta_e)`` is in the robot frame of eq (5): the robot's heading
     is ``theta = theta_r - theta_e`` and its position ``p = p_r - Rot(theta) (x_e, y_e)``. Its
     speeds are ``V(0) = V_c(0) + (e1, e2)`` with ``V_c`` of eq (7) (an ``ideal_velocity`` law:
-    ``V_c(0)``). Weights start at zero, the disturbance observer at a zero estimate, and the
+    ``V_c(0)``); under another kinematic tracker, ``V_c(0)`` is that tracker's command at the
+    initial pose with the reference's speeds as the measured ones. Weights start at zero, the disturbance observer at a zero estimate, and the
     law's own states where its ``initial_state`` puts them given ``(e1, e2)``.
     """
     x_e, y_e, theta_e = scenario.initial_error.pose
@@ -150,7 +153,12 @@ def initial_state(scenario: Scenario, params: np.ndarray) -> np.ndarray:
     x = x_r - (c * x_e - s * y_e)
     y = y_r - (s * x_e + c * y_e)
     k = scenario.kinematic
-    v_c, w_c = backstepping_velocity(x_e, y_e, theta_e, v_r, w_r, k.k1, k.k2, k.k3)
+    if k.tracker.closed_form_rate:
+        v_c, w_c = backstepping_velocity(x_e, y_e, theta_e, v_r, w_r, k.k1, k.k2, k.k3)
+    else:
+        out = np.empty(4)
+        tracker_module(k.kind, scenario.reference.kind).tracker(0.0, np.array([x, y, theta, v_r, w_r]), params, out)
+        v_c, w_c = float(out[0]), float(out[1])
     v, w = v_c + e1, w_c + e2
     plant_kind = L.PLANT_CODES[scenario.robot.plant]
     nodes = scenario.estimator.nodes

@@ -22,6 +22,7 @@ import tomli_w
 from pydantic import Field, ValidationError, field_validator, model_validator
 
 from nftsm.control.registry import LAWS
+from nftsm.control.tracking import TRACKERS
 from nftsm.dynamics.disturbances import DISTURBANCES
 from nftsm.dynamics.presets import ROBOT_PRESETS
 from nftsm.dynamics.references import REFERENCES
@@ -116,9 +117,15 @@ class InitialErrorSettings(_Settings):
         return value
 
 
-class KinematicSettings(_Settings):
-    """Back-stepping kinematic law, eq (7)."""
+class KinematicSettings(KindTable):
+    """The kinematic tracker (``kind``), the gains ``k1, k2, k3`` of eq (7), and each other tracker's table (``[kinematic.lqr]``, ...)."""
 
+    registry: ClassVar = TRACKERS
+    section: ClassVar[str] = "kinematic"
+
+    kind: str = Field("backstepping", description="The kinematic tracker, a name in the tracker registry: 'backstepping' "
+                      "(the paper's eq (7), gains k1-k3), 'pure_pursuit', 'regulated_pure_pursuit', 'lqr', or one registered "
+                      "with nftsm.register_tracker. Its fields are the table [kinematic.<kind>].")
     k1: float = Field(1.0, description="Gain on x_e (1/s); paper: 1.")
     k2: float = Field(2.0, description="Gain on v_r y_e (1/m^2); paper: 2.")
     k3: float = Field(2.0, description="Gain on v_r sin(theta_e) (1/m); paper: 2.")
@@ -127,6 +134,16 @@ class KinematicSettings(_Settings):
     @classmethod
     def _check_positive(cls, value: float, info) -> float:
         return finite_positive(info.field_name, value)
+
+    @property
+    def tracker(self):
+        """The selected :class:`~nftsm.control.tracking.Tracker`."""
+        return TRACKERS.get(self.kind)
+
+    @property
+    def settings(self):
+        """The selected tracker's settings."""
+        return self.settings_of(self.kind)
 
 
 class ControllerSettings(KindTable):

@@ -65,7 +65,7 @@ def _batch_key(scenario: Scenario, params: np.ndarray):
     """Scenarios with the same key run in one compiled call: the same functions (law and maths mode, reference
     and disturbance kinds, :func:`nftsm.kernel.kinds.loop_callbacks`), array shapes and steps."""
     law = scenario.controller.law
-    return ((law.name, scenario.simulation.math, scenario.reference.kind, scenario.disturbance.kinds), params.size, L.state_length(L.PLANT_CODES[scenario.robot.plant], scenario.estimator.nodes, len(law.state_names)),
+    return ((law.name, scenario.simulation.math, scenario.reference.kind, scenario.disturbance.kinds, scenario.kinematic.kind), params.size, L.state_length(L.PLANT_CODES[scenario.robot.plant], scenario.estimator.nodes, len(law.state_names)),
             scenario.simulation.n_steps, scenario.estimator.nodes)
 
 

@@ -1,3 +1,4 @@
-"""Practitioners' trackers for the league, beside the paper's law (7): pure pursuit, Regulated Pure
-Pursuit, LQR on the error dynamics and a nonlinear MPC. Each module holds the tracker's maths;
-nothing here is registered as a law."""
+"""Kinematic trackers, one module each, registered in :mod:`nftsm.control.tracking`: the paper's
+back-stepping law (7) (the default), pure pursuit, Regulated Pure Pursuit and LQR on the error
+dynamics; and a nonlinear MPC (:mod:`nftsm.control.trackers.nmpc`, CasADi), which is not a
+compiled tracker and is not registered."""

@@ -394,3 +394,46 @@ def lqr_weights(q, r, v_min: float = 0.05) -> tuple[np.ndarray, np.ndarray, floa
     if isinstance(v_min, bool) or not isinstance(v_min, int | float) or not math.isfinite(v_min) or v_min <= 0.0:
         raise ValueError(f"v_min must be a positive speed (m/s); got {v_min!r}")
     return matrices[0], matrices[1], float(v_min)
+
+
+# --- the tracker of the registry ----------------------------------------------------------------
+
+from pydantic import Field, field_validator  # noqa: E402
+
+from nftsm.control.settings import LawSettings, finite_positive  # noqa: E402
+from nftsm.control.tracking import compiled_taking_functions, register_tracker  # noqa: E402
+from nftsm.dynamics.robot import pose_error  # noqa: E402
+
+
+class LqrSettings(LawSettings):
+    """The table ``[kinematic.lqr]``: diagonal weights ``Q = diag(q_x, q_y, q_theta)``, ``R = diag(r_v, r_w)``."""
+
+    q_x: float = Field(1.0, description="Weight on x_e^2, > 0.")
+    q_y: float = Field(1.0, description="Weight on y_e^2, > 0.")
+    q_theta: float = Field(1.0, description="Weight on theta_e^2, > 0.")
+    r_v: float = Field(1.0, description="Weight on (v - v_r)^2, > 0.")
+    r_w: float = Field(1.0, description="Weight on (w - w_r)^2, > 0.")
+    v_min: float = Field(0.05, description="Regularisation speed (m/s), > 0: the gain of |v_r| < v_min is that of v_min.")
+
+    @field_validator("q_x", "q_y", "q_theta", "r_v", "r_w", "v_min")
+    @classmethod
+    def _positive(cls, value: float, info) -> float:
+        return finite_positive(info.field_name, value)
+
+
+@compiled_taking_functions
+def lqr_tracker(sampler, params, t, x, y, theta, v, w, settings):
+    """:func:`lqr_command_diagonal` at the pose error (5) of the reference at ``t`` (a registry tracker)."""
+    x_r, y_r, theta_r, v_r, w_r, _, _ = sampler(t, params)
+    x_e, y_e, theta_e = pose_error(x, y, theta, x_r, y_r, theta_r)
+    return lqr_command_diagonal(x_e, y_e, theta_e, v_r, w_r, settings[0], settings[1], settings[2], settings[3], settings[4],
+                                settings[5])
+
+
+def lower_lqr(settings: LqrSettings, scenario) -> list[float]:
+    """The block ``(q_x, q_y, q_theta, r_v, r_w, v_min)``."""
+    return [settings.q_x, settings.q_y, settings.q_theta, settings.r_v, settings.r_w, settings.v_min]
+
+
+register_tracker("lqr", lqr_tracker, LqrSettings, lower=lower_lqr,
+                 description="LQR on the error dynamics (6) linearised about the reference, gain scheduled on (v_r, w_r).")

@@ -233,3 +233,45 @@ def pure_pursuit_command(
     t_c, _ = carrot_time(sampler, params, t, x, y, lookahead, t_max, step)
     carrot = sampler(t_c, params)
     return v, v * pure_pursuit_curvature(x, y, theta, carrot[0], carrot[1]), t_c
+
+
+# --- the tracker of the registry ----------------------------------------------------------------
+
+from pydantic import Field, field_validator  # noqa: E402
+
+from nftsm.control.settings import LawSettings, finite_non_negative, finite_positive  # noqa: E402
+from nftsm.control.tracking import compiled_taking_functions, reference_end, register_tracker  # noqa: E402
+
+
+class PurePursuitSettings(LawSettings):
+    """The table ``[kinematic.pure_pursuit]``."""
+
+    lookahead: float = Field(0.6, description="Look-ahead distance L (m), > 0 (Nav2's lookahead_dist default).")
+    along_track_gain: float = Field(1.0, description="Along-track gain k_s (1/s), >= 0: v = v_r + k_s e_s keeps the reference's timing.")
+    search_step: float = Field(0.01, description="Step (s) of the carrot search along the reference, > 0.")
+
+    @field_validator("lookahead", "search_step")
+    @classmethod
+    def _positive(cls, value: float, info) -> float:
+        return finite_positive(info.field_name, value)
+
+    @field_validator("along_track_gain")
+    @classmethod
+    def _non_negative(cls, value: float, info) -> float:
+        return finite_non_negative(info.field_name, value)
+
+
+def lower_pure_pursuit(settings: PurePursuitSettings, scenario) -> list[float]:
+    """The block ``(lookahead, k_s, t_max, search_step)`` of :func:`pure_pursuit_tracker`."""
+    return [settings.lookahead, settings.along_track_gain, reference_end(scenario), settings.search_step]
+
+
+@compiled_taking_functions
+def pure_pursuit_tracker(sampler, params, t, x, y, theta, v, w, settings):
+    """:func:`pure_pursuit_command` as a registry tracker (:mod:`nftsm.control.tracking`)."""
+    v_c, w_c, _ = pure_pursuit_command(sampler, params, t, x, y, theta, settings[0], settings[1], settings[2], settings[3])
+    return v_c, w_c
+
+
+register_tracker("pure_pursuit", pure_pursuit_tracker, PurePursuitSettings, lower=lower_pure_pursuit,
+                 description="Pure pursuit (Coulter 1992) on the reference as a timed path: the arc to the carrot L ahead.")

@@ -377,3 +377,50 @@ def rpp_command(sampler, params, t: float, x: float, y: float, theta: float, v: 
         settings[RPP_MIN_RADIUS], settings[RPP_MIN_SPEED], settings[RPP_MIN_APPROACH_VEL], approach,
     )
     return v_c, v_c * curvature, t_c
+
+
+# --- the tracker of the registry ----------------------------------------------------------------
+
+from pydantic import create_model, model_validator  # noqa: E402
+
+from nftsm.control.settings import LawSettings  # noqa: E402
+from nftsm.control.tracking import compiled_taking_functions, reference_end, register_tracker  # noqa: E402
+
+TRACKER_DEFAULTS = {**NAV2_DEFAULTS, "timed": True, "along_track_gain": 1.0, "control_period": 0.05, "search_step": 0.01}
+"""The defaults of ``[kinematic.regulated_pure_pursuit]``: Nav2's (:data:`NAV2_DEFAULTS`), the
+reference's timing kept (``timed``) with an along-track gain of 1/s, Nav2's 20 Hz control period
+for the acceleration limit, and a 10 ms carrot search step."""
+
+
+class _RppBase(LawSettings):
+    @model_validator(mode="after")
+    def _check(self):
+        try:
+            rpp_settings(t_max=1.0, **self.model_dump())
+        except ValueError as error:
+            raise ValueError(str(error)) from None
+        return self
+
+
+RegulatedPurePursuitSettings = create_model(
+    "RegulatedPurePursuitSettings", __base__=_RppBase, __doc__="The table ``[kinematic.regulated_pure_pursuit]``: "
+    "Nav2's parameter names (:data:`TRACKER_DEFAULTS`), checked by :func:`rpp_settings`.",
+    **{name: (type(value), value) for name, value in TRACKER_DEFAULTS.items()},
+)
+
+
+def lower_rpp(settings, scenario) -> list[float]:
+    """:func:`rpp_settings` of the table, the path ending at :func:`nftsm.control.tracking.reference_end`."""
+    return rpp_settings(t_max=reference_end(scenario), **settings.model_dump()).tolist()
+
+
+@compiled_taking_functions
+def rpp_tracker(sampler, params, t, x, y, theta, v, w, settings):
+    """:func:`rpp_command` as a registry tracker (:mod:`nftsm.control.tracking`)."""
+    v_c, w_c, _ = rpp_command(sampler, params, t, x, y, theta, v, w, settings)
+    return v_c, w_c
+
+
+register_tracker("regulated_pure_pursuit", rpp_tracker, RegulatedPurePursuitSettings, lower=lower_rpp,
+                 description="Nav2's Regulated Pure Pursuit (curvature and approach speed regulation, velocity-scaled "
+                 "look-ahead, rotation to heading) on the reference as a timed path.")

@@ -73,7 +73,7 @@ class LaneShape:
 SHAPE_FIELDS = (L.P_EST_KIND, L.P_EST_INPUTS, L.P_EST_INPUT_0, L.P_PLANT_KIND, L.P_CONTROL_SAMPLED, L.P_IDEAL_VELOCITY,
                 L.P_OBSERVER_GAIN, L.P_LAW_OFFSET, L.P_LAW_LENGTH, L.P_LAW_STATES, L.P_NODES, L.P_KERNEL,
                 L.P_CENTRES_OFFSET, L.P_MATH, L.P_DISTURBED, L.P_DISTURBANCE_OFFSET, L.P_DISTURBANCE_LENGTH,
-                L.P_REFERENCE_OFFSET, L.P_REFERENCE_LENGTH)
+                L.P_REFERENCE_OFFSET, L.P_REFERENCE_LENGTH, L.P_TRACKER)
 #: The fixed fields :func:`lockstep_key` reads besides the reference block.
 KEY_FIELDS = tuple(sorted({*SHAPE_FIELDS, L.P_DT}))
 
@@ -84,7 +84,8 @@ def lane_shape(params: np.ndarray, law, reference: str, disturbances: tuple[str,
     It applies to continuous control of the reduced plant with a compiled law that commands
     torques, no disturbance observer, and either the paper's RBF networks (input ``e``) or no
     estimator. The rest (sampled control, sensor noise, delay, the full plant, estimator inputs
-    other than ``e``, ``kinematic_only``, ``nftsm_robust``, plain-Python laws) runs on
+    other than ``e``, ``kinematic_only``, ``nftsm_robust``, plain-Python laws, kinematic trackers
+    other than eq (7)) runs on
     :func:`nftsm.kernel.rk4.rk4_robots_metrics`. ``law`` is the scenario's
     :class:`~nftsm.control.registry.Law`, ``reference`` and ``disturbances`` its kinds' names.
     """
@@ -92,6 +93,7 @@ def lane_shape(params: np.ndarray, law, reference: str, disturbances: tuple[str,
     paper_network = int(params[L.P_EST_INPUTS]) == 1 and int(params[L.P_EST_INPUT_0]) == L.INPUT_E
     if (params[L.P_PLANT_KIND] != L.PLANT_REDUCED or params[L.P_CONTROL_SAMPLED] != 0.0
             or params[L.P_IDEAL_VELOCITY] != 0.0 or params[L.P_OBSERVER_GAIN] != 0.0
+            or params[L.P_TRACKER] != L.TRACKER_CLOSED_FORM
             or not law.compiled
             or not (estimator == L.EST_NONE or (estimator == L.EST_RBF and paper_network))):
         return None
