@@ -368,7 +368,8 @@ def _d9():
 
     law = nftsm.load_scenario("paper-sine").controller.settings
     assert (law.p, law.q, law.g, law.h, law.alpha, law.beta) == (7, 5, 1, 3, 1.0, 1.0)
-    assert tuple(nftsm.load_scenario("paper-sine").kinematic.model_dump().values()) == (1.0, 2.0, 2.0)
+    kinematic = nftsm.load_scenario("paper-sine").kinematic
+    assert (kinematic.kind, kinematic.k1, kinematic.k2, kinematic.k3) == ("backstepping", 1.0, 2.0, 2.0)
     for e in (-0.3, -1e-4, 0.05, 0.2):
         inner = e + np.sign(e) * abs(e) ** (1 / 3)
         assert nftsm_reaching_law(e, 1.0, 1.0, 7.0, 5.0, 1.0, 3.0) == pytest.approx(-np.sign(inner) * abs(inner) ** (5 / 7))

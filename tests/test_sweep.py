@@ -142,7 +142,7 @@ def test_bad_sweep_file_is_rejected_naming_the_field(data, message):
 
 
 BAD_AXES = [
-    (_sweep(grid={"kinematic.k9": [1.0]}), r'\[grid\] "kinematic.k9": not a scenario field; fields of kinematic: k1, k2, k3'),
+    (_sweep(grid={"kinematic.k9": [1.0]}), r'\[grid\] "kinematic.k9": not a scenario field; fields of kinematic: backstepping, k1, k2, k3, kind'),
     (_sweep(grid={"robot": [1.0]}), r"robot is a table; name one of its fields"),
     (_sweep(grid={"kinematic.k1": [1.0, -1.0]}), r'\[grid\] "kinematic.k1" = -1.0 is not allowed: .*kinematic.k1: must be a finite number > 0'),
     (_sweep(grid={"controller.kind": ["nftsm", "lqr"]}), r"controller.kind.*'lqr'"),
