@@ -21,6 +21,7 @@ DIRECTIVE = re.compile(r"^::: *([\w.]+)", re.M)
 NOT_IN_API_REFERENCE = {
     "nftsm.cli.main": "click commands: docs/cli.md is their reference, generated from the same definitions",
     "nftsm.cli.sweep": "click commands: docs/cli.md is their reference, generated from the same definitions",
+    "nftsm.cli.league": "click commands: docs/cli.md is their reference, generated from the same definitions",
     "nftsm.cli.ros2": "click commands: docs/cli.md is their reference, generated from the same definitions",
 }
 

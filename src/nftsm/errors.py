@@ -31,6 +31,10 @@ class TuneError(NftsmError, ValueError):
     """A tuning option is invalid (parameter, range, objective or constraint); the message says why."""
 
 
+class LeagueError(NftsmError, ValueError):
+    """A league spec, a league output folder or a league option is invalid; the message names the field, the value and what is allowed."""
+
+
 class MujocoPlantError(NftsmError, ValueError):
     """A MuJoCo plant option is out of range; the message names the option and its value."""
 

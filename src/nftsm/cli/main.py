@@ -419,11 +419,13 @@ def scenarios() -> None:
         click.echo(f"{name:16s} {load_scenario(name).description}")
 
 
+from nftsm.cli.league import league  # noqa: E402  (light: click only)
 from nftsm.cli.ros2 import ros2, ros2_sim  # noqa: E402  (light: click only)
 from nftsm.cli.sweep import sweep, tune  # noqa: E402  (light: click only)
 
 main.add_command(sweep)
 main.add_command(tune)
+main.add_command(league)
 main.add_command(ros2)
 main.add_command(ros2_sim)
 

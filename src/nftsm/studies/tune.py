@@ -26,7 +26,7 @@ import json
 import math
 import re
 import warnings
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -424,8 +424,9 @@ def _require_optuna():
 class _Evaluator:
     """Evaluates gains over the conditions with one simulate_metrics batch; memoised."""
 
-    def __init__(self, base: Scenario, conditions, objective: str, aggregate: str, constraints):
+    def __init__(self, base: Scenario, conditions, objective: str, aggregate: str, constraints, derive=None):
         self.base = base
+        self.derive = derive
         self.conditions = conditions
         self.objective = objective
         self.aggregate = aggregate
@@ -440,6 +441,8 @@ class _Evaluator:
             return self.cache[key]
         scenarios = [self.base.with_overrides({**condition, **gains}) for condition in self.conditions]
         rows = [add_derived_metrics(row) for row in simulate_metrics(scenarios)]
+        if self.derive is not None:
+            rows = [self.derive(row) for row in rows]
         values = [float(row.get(self.objective, math.nan)) for row in rows]
         diverged = any(row.get("diverged", 0.0) for row in rows)
         if diverged or any(math.isnan(v) for v in values):
@@ -473,6 +476,7 @@ def tune_gains(
     seed: int = 0,
     overrides: dict[str, Any] | Sequence[str] | None = None,
     progress: bool = False,
+    derive: Callable[[dict[str, float]], dict[str, float]] | None = None,
 ) -> TuneResult:
     """Tune gains of ``scenario`` for a robust objective over Monte Carlo conditions.
 
@@ -500,6 +504,10 @@ def tune_gains(
         Dotted-key overrides of the scenario (e.g. ``simulation.duration=2``).
     progress : bool
         Show a progress bar over the trials.
+    derive : callable, optional
+        ``derive(row) -> row`` adding metrics of its own to every condition's metric row (after
+        :func:`~nftsm.studies.sweep.chunks.add_derived_metrics`), so that the objective and the
+        constraints may name them (the league's weighted cost, :mod:`nftsm.studies.league.spec`).
 
     Returns
     -------
@@ -520,7 +528,7 @@ def tune_gains(
     parsed = [c if isinstance(c, Constraint) else parse_constraint(c) for c in constraints]
     condition_list = default_conditions(base, conditions, seed) if isinstance(conditions, int) else [dict(c) for c in conditions]
     metric = resolve_metric(objective)
-    evaluate = _Evaluator(base, condition_list, metric, aggregate, parsed)
+    evaluate = _Evaluator(base, condition_list, metric, aggregate, parsed, derive)
     baseline = evaluate({p.key: p.value for p in space})
     known = set(baseline.rows[0])
     if baseline.rows and "diverged" in known and len(known) > 2:
