@@ -35,6 +35,9 @@ TINY = {
 }
 
 
+COMMAND = "nftsm league tiny.toml --out tiny"
+
+
 def _spec(**changes):
     data = json.loads(json.dumps(TINY))
     for dotted, value in changes.items():
@@ -256,7 +259,7 @@ def tiny_league(tmp_path_factory):
             return result
 
         patch.setattr("nftsm.studies.tune.tune_gains", counting)
-        outcome = runner.run_league(TINY, out, progress=False)
+        outcome = runner.run_league(TINY, out, progress=False, command=COMMAND)
     return out, outcome, calls
 
 
@@ -307,7 +310,7 @@ def test_an_interrupted_league_resumes_to_the_identical_outputs_without_redoing_
 
     monkeypatch.setattr(runner, "judge_part", interrupted)
     with pytest.raises(KeyboardInterrupt):
-        runner.run_league(TINY, out, progress=False)
+        runner.run_league(TINY, out, progress=False, command=COMMAND)
     assert not out.exists()  # whole or absent
     parts = sorted(p.name for p in runner.partial_folder(out).iterdir())
     assert parts == [".nftsm.lock", "judge-000-nominal.json", "league.json", "tune-000.json", "tune-001.json"] or \
@@ -322,7 +325,7 @@ def test_an_interrupted_league_resumes_to_the_identical_outputs_without_redoing_
 
     monkeypatch.setattr(runner, "judge_part", count("judge", original_judge))
     monkeypatch.setattr(runner, "tune_part", count("tune", original_tune))
-    outcome = runner.run_league(TINY, out, progress=False)
+    outcome = runner.run_league(TINY, out, progress=False, command=COMMAND)
     assert counts == {"tune": 0, "judge": 3} and (outcome.parts_done, outcome.parts_reused) == (3, 3)
     for name in ("summary.csv", "table.md", "tuning.json", "spec.toml"):
         assert (out / name).read_text() == (reference / name).read_text(), name

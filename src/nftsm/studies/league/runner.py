@@ -304,8 +304,9 @@ def _run_locked(league, out, partial, *, resume, overwrite, workers, progress, c
             path = partial / f"tune-{entrant.index:03d}.json"
             part = _read_part(path)
             if part is None:
-                part = tune_part(league, entrant, conditions, seed, progress)
-                write_atomic(path, _json(part))
+                text = _json(tune_part(league, entrant, conditions, seed, progress))
+                write_atomic(path, text)
+                part = json.loads(text)  # as a resumed league reads it back: the same keys in the same order
                 done += 1
             else:
                 reused += 1
@@ -326,8 +327,9 @@ def _run_locked(league, out, partial, *, resume, overwrite, workers, progress, c
 
         def finished(entrant, family, path, part_rows):
             nonlocal done
-            write_atomic(path, _json({"entrant": entrant.name, "family": family, "rows": part_rows}))
-            rows[(entrant.index, family)] = part_rows
+            text = _json({"entrant": entrant.name, "family": family, "rows": part_rows})
+            write_atomic(path, text)
+            rows[(entrant.index, family)] = json.loads(text)["rows"]
             done += 1
             bar.update(f"{entrant.name} on {family}")
 
@@ -410,7 +412,8 @@ def _write_output(league, out, rows, tunings, seed, seeds, conditions, *, overwr
     table = table_markdown(summary, tuning, spec, command)
     with staged_folder(out, overwrite, COMMAND) as stage:
         columns: dict[str, list] = {}
-        keys = list(rows[0]) if rows else []
+        first = ["entrant", "variant", "family", "run", "seed", "overrides"]
+        keys = first + sorted({key for row in rows for key in row} - set(first)) if rows else []
         for key in keys:
             columns[key] = [row.get(key) for row in rows]
         pq.write_table(pa.table(columns), stage / "league.parquet")
