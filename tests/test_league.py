@@ -361,3 +361,30 @@ def test_cli_refuses_an_unknown_league_with_the_shipped_ones():
 
     result = CliRunner().invoke(main, ["league", "no-such-league", "--out", "x"])
     assert result.exit_code == 2 and "shipped league (paper-league, quick-league)" in result.output
+
+
+def test_an_entrant_may_use_a_law_registered_from_outside_the_package(monkeypatch):
+    import sys
+
+    monkeypatch.syspath_prepend(str(Path(__file__).resolve().parents[1] / "examples"))
+    sys.modules.pop("custom_law", None)
+    __import__("custom_law")  # registers power_rate, as `nftsm --law custom_law:power_rate` does
+    league = spec.load_league(_spec(entrant=[
+        {"name": "power_rate", "overrides": {"controller.kind": "power_rate"}, "params": ["k", "controller.power_rate.c=0.1:5"]},
+        TINY["entrant"][0],
+    ]))
+    assert league.entrants[0].scenario.controller.kind == "power_rate"
+    from nftsm.studies.tune import search_params
+
+    keys = [p.key for p in search_params(league.entrants[0].scenario, league.entrants[0].spec.param_names, league.entrants[0].spec.ranges)]
+    assert keys == ["controller.power_rate.k", "controller.power_rate.c"]
+
+
+@pytest.mark.slow
+def test_judging_on_dask_workers_gives_the_same_summary(tiny_league, tmp_path, monkeypatch):
+    pytest.importorskip("distributed")
+    reference, _, _ = tiny_league
+    monkeypatch.setattr(runner, "step_cost_us", lambda scenario: 12.5)
+    runner.run_league(TINY, tmp_path / "tiny", progress=False, workers=2, command=COMMAND)
+    for name in ("summary.csv", "table.md"):
+        assert (tmp_path / "tiny" / name).read_text() == (reference / name).read_text(), name

@@ -35,8 +35,8 @@ def league(spec, out, overwrite, no_resume, workers, quiet):
     from nftsm.errors import NftsmError
     from nftsm.studies.league.runner import partial_folder, run_league
 
-    command = "nftsm " + " ".join(shlex.quote(a) for a in sys.argv[1:]) if sys.argv[1:2] == ["league"] else \
-        f"nftsm league {spec} --out {out}"
+    arguments = sys.argv[1:]
+    command = "nftsm " + shlex.join(arguments) if "league" in arguments else f"nftsm league {spec} --out {out}"
     try:
         outcome = run_league(spec, out, resume=not no_resume, overwrite=overwrite, workers=workers, progress=not quiet,
                              command=command)
