@@ -288,6 +288,17 @@ def test_tiny_league_writes_every_output_and_every_entrant_gets_the_same_trials(
     with open(out / "summary.csv", newline="") as handle:
         rows = list(csv.DictReader(handle))
     assert len(rows) == 2 * 2 * len(summary.SUMMARY_METRICS) * 3 * 2
+    groups = {}
+    for row in rows:
+        groups.setdefault((row["variant"], row["family"], row["metric"], row["statistic"]), []).append(row)
+    for cells in groups.values():  # the written ranks follow from the written intervals
+        points, lows, highs = (np.array([float(c[k]) for c in cells]) for k in ("point", "low", "high"))
+        assert [int(c["rank"]) for c in cells] == shared_ranks(points, lows, highs).tolist()
+    table_md = (out / "table.md").read_text()
+    for family in ("nominal", "mismatch"):  # each table lists its entrants in the order of their ranks
+        block = table_md.split(f"## `{family}`, tuned")[1].split("##")[0]
+        ranks = [int(line.split("|")[1]) for line in block.splitlines() if line.startswith("| ") and line[2].isdigit()]
+        assert len(ranks) == 2 and ranks == sorted(ranks)
     provenance = json.loads((out / "provenance.json").read_text())
     assert provenance["wall_time_s"] > 0 and provenance["machine"]["cpus"] >= 1 and provenance["versions"]["numpy"]
     text = claims.claims_section(out)

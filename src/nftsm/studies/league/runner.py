@@ -271,7 +271,9 @@ def run_league(
 
 
 def _prepare_partial(league: League, partial: Path, resume: bool) -> None:
-    identity = {"format": PART_FORMAT, "spec_hash": league.spec_hash, "league": league.spec.name}
+    from nftsm import __version__
+
+    identity = {"format": PART_FORMAT, "spec_hash": league.spec_hash, "league": league.spec.name, "nftsm": __version__}
     marker = partial / "league.json"
     remove_leftovers(partial)
     existing = _read_part(marker) if marker.is_file() else None
