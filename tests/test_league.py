@@ -399,3 +399,24 @@ def test_judging_on_dask_workers_gives_the_same_summary(tiny_league, tmp_path, m
     runner.run_league(TINY, tmp_path / "tiny", progress=False, workers=2, command=COMMAND)
     for name in ("summary.csv", "table.md"):
         assert (tmp_path / "tiny" / name).read_text() == (reference / name).read_text(), name
+
+
+@pytest.mark.slow
+def test_cli_runs_a_league_file_and_refuses_to_overwrite_without_the_flag(tmp_path, monkeypatch):
+    import tomli_w
+
+    from nftsm.cli.main import main
+
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setattr(runner, "step_cost_us", lambda scenario: 1.0)
+    small = _spec(families=["nominal"], tuning__trials=2, entrant=[TINY["entrant"][0], {"name": "pid", "overrides": {"controller.kind": "pid"}}])
+    Path("tiny.toml").write_text(tomli_w.dumps(small))
+    cli = CliRunner()
+    first = cli.invoke(main, ["league", "tiny.toml", "--out", "out", "--quiet"])
+    assert first.exit_code == 0, first.output
+    assert "wrote out (4 parts computed, 0 kept" in first.output
+    assert "| `pid` (own gains) |" in Path("out/table.md").read_text()  # no params: its own gains only
+    again = cli.invoke(main, ["league", "tiny.toml", "--out", "out", "--quiet"])
+    assert again.exit_code == 2 and "already holds an nftsm league output; pass --overwrite" in again.output
+    replaced = cli.invoke(main, ["league", "tiny.toml", "--out", "out", "--quiet", "--overwrite"])
+    assert replaced.exit_code == 0, replaced.output

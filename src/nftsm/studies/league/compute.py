@@ -3,7 +3,9 @@
 The controller of the entrant's scenario (sampled at its ``simulation.sample_time``) is stepped
 along its reference, the measured pose offset from it by the scenario's initial pose error, after warm-up steps that compile and
 load its kernel; each step is timed alone with :func:`time.perf_counter_ns`, and the median is
-reported, so a few steps slowed by the machine do not move it. The number depends on the
+reported, so a few steps slowed by the machine do not move it. It is the cost of a call from
+Python (the argument checks and the call into the compiled step included), which is what a
+Python control loop pays; the compiled step alone is a fraction of it. The number depends on the
 machine and its load: the league's ``provenance.json`` records both.
 """
 

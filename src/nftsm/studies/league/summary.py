@@ -33,15 +33,26 @@ SUMMARY_COLUMNS = ("variant", "family", "metric", "statistic", "entrant", "point
 """The columns of ``summary.csv``, in order."""
 
 
-def cell_samples(rows: Sequence[dict[str, Any]], entrant: str, variant: str, family: str, metric: str,
+def group_rows(rows: Sequence[dict[str, Any]]) -> dict[tuple[str, str, str], list[dict[str, Any]]]:
+    """Run rows by ``(entrant, variant, family)``, each group sorted by run."""
+    groups: dict[tuple[str, str, str], list[dict[str, Any]]] = {}
+    for row in rows:
+        groups.setdefault((row["entrant"], row["variant"], row["family"]), []).append(row)
+    for cell in groups.values():
+        cell.sort(key=lambda r: r["run"])
+    return groups
+
+
+def cell_samples(rows: Sequence[dict[str, Any]] | dict, entrant: str, variant: str, family: str, metric: str,
                  tuned_params: bool) -> tuple[np.ndarray, int]:
     """The metric values of one cell's runs (NaN where a run diverged) and the number that diverged.
 
-    The ``tuned`` variant of an entrant that tunes nothing is its ``untuned`` runs.
+    ``rows`` are the run rows or their :func:`group_rows`. The ``tuned`` variant of an entrant
+    that tunes nothing is its ``untuned`` runs.
     """
+    groups = rows if isinstance(rows, dict) else group_rows(rows)
     source = variant if tuned_params else "untuned"
-    cell = [r for r in rows if r["entrant"] == entrant and r["variant"] == source and r["family"] == family]
-    cell.sort(key=lambda r: r["run"])
+    cell = groups.get((entrant, source, family), [])
     values = np.array([float(r.get(metric, math.nan)) if not r.get("diverged") else math.nan for r in cell], dtype=float)
     diverged = int(sum(1 for r in cell if r.get("diverged")))
     return values, diverged
@@ -70,15 +81,16 @@ def summarize(rows: Sequence[dict[str, Any]], entrants: Sequence[tuple[str, bool
     list of dict
     """
     out = []
+    groups = group_rows(rows)
     for v, variant in enumerate(VARIANTS):
         for f, family in enumerate(families):
+            in_family = [r for (_, _, name), cell in groups.items() if name == family for r in cell]
             for m, metric in enumerate(metrics):
-                finite = [float(r[metric]) for r in rows if r["family"] == family and not r.get("diverged")
-                          and math.isfinite(float(r.get(metric, math.nan)))]
+                finite = [float(r[metric]) for r in in_family if not r.get("diverged") and math.isfinite(float(r.get(metric, math.nan)))]
                 worst = max(finite) if finite else math.nan
                 cells = []
                 for e, (entrant, tuned) in enumerate(entrants):
-                    values, diverged = cell_samples(rows, entrant, variant, family, metric, tuned)
+                    values, diverged = cell_samples(groups, entrant, variant, family, metric, tuned)
                     values = np.where(np.isfinite(values), values, worst)
                     cells.append((entrant, tuned, values, diverged, e))
                 for s, statistic in enumerate(STATISTICS):
