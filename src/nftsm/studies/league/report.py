@@ -133,7 +133,8 @@ def _html_table(cells: list[list[str]]) -> str:
 
 def pareto_figures(summary: Sequence[dict[str, Any]], tuning: dict[str, Any], families: Sequence[str]) -> list[tuple[bytes, str]]:
     """PNGs of the tuned entrants' medians: ITAE of the pose against the torque rate, and against the
-    compute per step, one panel per family, the Pareto front (:func:`pareto_front`) joined by a line."""
+    compute per step, one panel per family, the Pareto front (:func:`pareto_front`) joined by a line
+    (the horizontal axis logarithmic when it spans more than a factor of 20)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -161,6 +162,8 @@ def pareto_figures(summary: Sequence[dict[str, Any]], tuning: dict[str, Any], fa
                 order = front[np.argsort(y[front])]
                 ax.plot(y[order], x[order], color="tab:red", lw=1, label="Pareto front")
                 ax.legend(fontsize=7)
+            if ok.any() and (y[ok] > 0).all() and y[ok].max() > 20 * y[ok].min():
+                ax.set_xscale("log")  # torque rates of chattering laws lie decades above the others
             ax.set_title(family, fontsize=9)
             ax.set_xlabel(label, fontsize=8)
             ax.set_ylabel("itae_pose, median", fontsize=8)
