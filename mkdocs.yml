@@ -54,6 +54,7 @@ nav:
   - Theory (equations and code): theory.md
   - Reading the paper (errata): paper-decisions.md
   - Does the paper's claim hold?: claims.md
+  - Kinematic trackers (pure pursuit, RPP, LQR): trackers.md
   - The league (tuned laws, held-out conditions): league.md
   - What a robot measures (sensing): sensing.md
   - MuJoCo validation: mujoco.md

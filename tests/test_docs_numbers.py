@@ -556,3 +556,16 @@ def test_quantised_speeds_table():
     ratio = rows["encoders"]["chattering_tau1"] / rows["ideal"]["chattering_tau1"]
     assert f"chattering by {ratio:.0f}" in section
     assert f"tracking error by {rows['encoders']['rms_x_e'] / rows['ideal']['rms_x_e']:.2g}" in section
+
+
+# --- the league section of docs/claims.md (generated from docs/data/quick-league)
+
+
+def test_the_claims_league_section_is_generated_from_the_committed_league_and_follows_from_it():
+    from nftsm.cli.docgen import LEAGUE_DATA, league_claims, section
+    from nftsm.studies.league.claims import claims_follow
+
+    text = section(page("claims.md"), "league")
+    assert text == league_claims(DOCS), "docs/claims.md's league section is stale: run python -m nftsm.cli.docgen docs"
+    assert claims_follow(text, DOCS / LEAGUE_DATA) == []
+    assert "ranks first" in text or "shares first place" in text or "is beaten" in text

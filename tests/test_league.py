@@ -420,3 +420,22 @@ def test_cli_runs_a_league_file_and_refuses_to_overwrite_without_the_flag(tmp_pa
     assert again.exit_code == 2 and "already holds an nftsm league output; pass --overwrite" in again.output
     replaced = cli.invoke(main, ["league", "tiny.toml", "--out", "out", "--quiet", "--overwrite"])
     assert replaced.exit_code == 0, replaced.output
+
+
+@pytest.mark.slow
+def test_the_claims_page_data_of_a_tiny_league_regenerates_its_section(tiny_league, tmp_path):
+    """The docs' path (``docgen --league``): the small copy of a league gives the same claims as the
+    whole folder, they follow from it, and a changed interval makes a statement fail."""
+    out, _, _ = tiny_league
+    data = claims.write_claims_data(out, tmp_path / "data")
+    assert sorted(p.name for p in data.iterdir()) == ["provenance.json", "summary.csv"]
+    section = claims.claims_section(data, entrant="nftsm")
+    assert section == claims.claims_section(out, entrant="nftsm")
+    assert claims.claims_follow(section, data) == []
+    assert "ran on" in claims.provenance_sentence(data)
+    lines = (data / "summary.csv").read_text().splitlines()
+    header = lines[0].split(",")
+    first = lines[1].split(",")
+    first[header.index("low")] = first[header.index("high")] = "1e9"  # an interval no statement can survive
+    (data / "summary.csv").write_text("\n".join([lines[0], ",".join(first), *lines[2:]]) + "\n")
+    assert claims.claims_follow(section, data)

@@ -52,6 +52,8 @@ class BoundaryGroup(click.Group):
 
         with warnings.catch_warnings():
             warnings.filterwarnings("default", category=UserWarning)  # nftsm's warnings, once each
+            # numba's note on code that takes functions as values: the kernel's design (nftsm.jit.intrinsics)
+            warnings.filterwarnings("ignore", message=".*First-class function type feature is experimental")
             warnings.showwarning = _show_warning  # "Warning: ...", without Python's source line
             return self._invoke(ctx)
 

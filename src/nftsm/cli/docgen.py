@@ -192,7 +192,22 @@ def embedded_object_sizes(precision: str) -> str:
 
 
 #: Generated sections of hand-written pages: page (from the repository's root) -> section name -> maker.
-SECTIONS = {"README.md": {"scenario-summary": readme_scenario_summary}}
+LEAGUE_DATA = "data/quick-league"
+"""The league the claims page is made from, under the docs folder (:func:`nftsm.studies.league.claims.write_claims_data`)."""
+
+
+def league_claims(folder: str | Path = "docs") -> str:
+    """The claims page's league section: :func:`~nftsm.studies.league.claims.claims_section` of the
+    committed league data, with where it ran."""
+    from nftsm.studies.league.claims import claims_section, provenance_sentence
+
+    data = Path(folder) / LEAGUE_DATA
+    text = claims_section(data)
+    first, rest = text.split("\n\n", 1)
+    return f"{first}\n\n{provenance_sentence(data)} Regenerate the page from a new league with `python -m nftsm.cli.docgen docs --league OUT`.\n\n{rest}"
+
+
+SECTIONS = {"README.md": {"scenario-summary": readme_scenario_summary}, "docs/claims.md": {"league": league_claims}}
 #: The same, slow to make (they compile the embedded controller): ``python -m nftsm.cli.docgen docs --embedded``.
 SLOW_SECTIONS = {"docs/embedded.md": {"object sizes: double": lambda: embedded_object_sizes("double"),
                                       "object sizes: single": lambda: embedded_object_sizes("single")}}
@@ -408,6 +423,10 @@ def write_pages(folder: str | Path) -> list[Path]:
 
 if __name__ == "__main__":  # pragma: no cover
     folder = Path(sys.argv[1] if len(sys.argv) > 1 and not sys.argv[1].startswith("--") else "docs")
+    if "--league" in sys.argv:  # a league output folder to take the claims page's numbers from
+        from nftsm.studies.league.claims import write_claims_data
+
+        print(f"wrote {write_claims_data(sys.argv[sys.argv.index('--league') + 1], folder / LEAGUE_DATA)}")
     written = write_pages(folder)
     for groups in (SECTIONS, SLOW_SECTIONS) if "--embedded" in sys.argv else (SECTIONS,):
         written += [update_sections(folder.parent / page, makers) for page, makers in groups.items()]

@@ -14,6 +14,8 @@ and :class:`NoAliasCompiler`, numba's pipeline with LLVM ``noalias`` on array ar
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 from llvmlite import ir
 from numba import types
@@ -35,6 +37,12 @@ class NoAliasCompiler(Compiler):
     def __init__(self, typingctx, targetctx, library, args, return_type, flags, locals):
         flags.noalias = True
         super().__init__(typingctx, targetctx, library, args, return_type, flags, locals)
+
+
+EXPERIMENTAL_FUNCTIONS = "First-class function type feature is experimental"
+"""numba's warning on every compile of code that takes a function as a value (the kernel takes the run's
+kinds so, by design); silenced here for every user of nftsm."""
+warnings.filterwarnings("ignore", message=".*" + EXPERIMENTAL_FUNCTIONS)  # numba may colour the message
 
 
 def _python_stack_vector(size):

@@ -251,3 +251,46 @@ def _check_statement(line: str, summary) -> list[str]:
     if sorted(named) != below:
         out.append(f"{line!r} does not follow: the entrants wholly below it are {', '.join(below) or 'none'}")
     return out
+
+
+CLAIMS_FILES = ("summary.csv", "provenance.json")
+"""The files of a league folder that :func:`claims_section` reads."""
+
+
+def write_claims_data(folder: str | Path, out: str | Path) -> Path:
+    """Copy what :func:`claims_section` reads of a league folder into ``out``: the summary rows of
+    the tuned entrants' medians (:data:`VARIANT`, :data:`STATISTIC`) and ``provenance.json``.
+
+    The docs keep this small copy (``docs/data/quick-league``) so the claims page is regenerated
+    from it without the league's other files.
+
+    Returns
+    -------
+    Path
+        ``out``.
+    """
+    from nftsm.files import write_atomic
+
+    folder, out = Path(folder), Path(out)
+    rows = read_summary(folder)  # refuses a folder that is not a league's
+    league_command(folder)
+    out.mkdir(parents=True, exist_ok=True)
+    text = (folder / "summary.csv").read_text().splitlines(keepends=True)
+    kept = [text[0]] + [line for line, row in zip(text[1:], rows, strict=True)
+                        if row["variant"] == VARIANT and row["statistic"] == STATISTIC]
+    write_atomic(out / "summary.csv", "".join(kept))
+    write_atomic(out / "provenance.json", (folder / "provenance.json").read_text())
+    return out
+
+
+def provenance_sentence(folder: str | Path) -> str:
+    """Where and how long the league of ``folder`` ran: machine, cores, wall time and load (its ``provenance.json``)."""
+    data = json.loads((Path(folder) / "provenance.json").read_text())
+    machine = data.get("machine", {})
+    load = data.get("load_average_start")
+    seconds = float(data.get("wall_time_s", math.nan))
+    reused = int(data.get("parts_reused", 0))
+    parts = f"; {reused} of its parts were computed before an interruption and reused" if reused else ""
+    loaded = f", load average {load[0]:.1f} at its start" if load else ""
+    return (f"It ran on `{machine.get('host', '?')}` ({machine.get('cpus', '?')} cores, {machine.get('platform', '?')}, "
+            f"Python {machine.get('python', '?')}) in {seconds / 60:.1f} min{loaded}{parts}.")
