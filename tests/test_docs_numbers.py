@@ -545,7 +545,7 @@ def test_quantised_speeds_table():
     from nftsm.studies.sensing import CONDITIONS, study_rows
 
     claims = page("claims.md")
-    section = claims[claims.index("## Quantised speeds"):claims.index("## Where NFTSM wins")]
+    section = claims[claims.index("## Quantised speeds"):claims.index("## On one run: where NFTSM wins")]
     conditions = {name: CONDITIONS[name] for name in ("ideal", "encoders", "encoders+eso")}
     rows = {row["sensing"]: row for row in study_rows(("paper-sine",), ("nftsm",), conditions)}
     for label, name in (("ideal sensing", "ideal"), ("encoders, backward differences", "encoders"),
