@@ -16,6 +16,7 @@ from click.testing import CliRunner
 from nftsm.errors import LeagueError
 from nftsm.scenario.schema import load_scenario
 from nftsm.studies.league import claims, families, runner, seeds, spec, summary
+from nftsm.studies.league.compute import StepCost
 from nftsm.studies.league.statistics import shared_ranks
 
 optuna = pytest.importorskip("optuna")
@@ -250,7 +251,7 @@ def tiny_league(tmp_path_factory):
     out = tmp_path_factory.mktemp("league") / "tiny"
     calls = []
     with pytest.MonkeyPatch.context() as patch:
-        patch.setattr(runner, "step_cost_us", lambda scenario: 12.5)
+        patch.setattr(runner, "step_cost", lambda scenario: StepCost(12.5, 12.5))
         original = __import__("nftsm.studies.tune", fromlist=["tune_gains"]).tune_gains
 
         def counting(*args, **kwargs):
@@ -309,7 +310,7 @@ def test_tiny_league_writes_every_output_and_every_entrant_gets_the_same_trials(
 def test_an_interrupted_league_resumes_to_the_identical_outputs_without_redoing_parts(tiny_league, tmp_path, monkeypatch):
     reference, _, _ = tiny_league
     out = tmp_path / "tiny"
-    monkeypatch.setattr(runner, "step_cost_us", lambda scenario: 12.5)
+    monkeypatch.setattr(runner, "step_cost", lambda scenario: StepCost(12.5, 12.5))
     judged = []
     original_judge, original_tune = runner.judge_part, runner.tune_part
 
@@ -348,7 +349,7 @@ def test_a_failure_while_writing_leaves_no_output_folder_and_keeps_the_parts(tmp
     from nftsm.studies.league import report
 
     out = tmp_path / "tiny"
-    monkeypatch.setattr(runner, "step_cost_us", lambda scenario: 1.0)
+    monkeypatch.setattr(runner, "step_cost", lambda scenario: StepCost(1.0, 1.0))
     monkeypatch.setattr(report, "report_html", lambda *a, **k: (_ for _ in ()).throw(RuntimeError("disk on fire")))
     small = _spec(families=["nominal"], tuning__trials=1, entrant=TINY["entrant"][:1])
     with pytest.raises(RuntimeError, match="disk on fire"):
@@ -395,7 +396,7 @@ def test_an_entrant_may_use_a_law_registered_from_outside_the_package(monkeypatc
 def test_judging_on_dask_workers_gives_the_same_summary(tiny_league, tmp_path, monkeypatch):
     pytest.importorskip("distributed")
     reference, _, _ = tiny_league
-    monkeypatch.setattr(runner, "step_cost_us", lambda scenario: 12.5)
+    monkeypatch.setattr(runner, "step_cost", lambda scenario: StepCost(12.5, 12.5))
     runner.run_league(TINY, tmp_path / "tiny", progress=False, workers=2, command=COMMAND)
     for name in ("summary.csv", "table.md"):
         assert (tmp_path / "tiny" / name).read_text() == (reference / name).read_text(), name
@@ -408,7 +409,7 @@ def test_cli_runs_a_league_file_and_refuses_to_overwrite_without_the_flag(tmp_pa
     from nftsm.cli.main import main
 
     monkeypatch.chdir(tmp_path)
-    monkeypatch.setattr(runner, "step_cost_us", lambda scenario: 1.0)
+    monkeypatch.setattr(runner, "step_cost", lambda scenario: StepCost(1.0, 1.0))
     small = _spec(families=["nominal"], tuning__trials=2, entrant=[TINY["entrant"][0], {"name": "pid", "overrides": {"controller.kind": "pid"}}])
     Path("tiny.toml").write_text(tomli_w.dumps(small))
     cli = CliRunner()

@@ -139,3 +139,131 @@ def test_without_casadi_building_a_controller_names_the_extra(monkeypatch):
     monkeypatch.setattr(builtins, "__import__", no_casadi)
     with pytest.raises(ImportError, match=r'pip install "nftsm\[mpc\]"'):
         module.UnicycleNmpc()
+
+
+# -- the NMPC as the registry tracker kinematic.kind = "nmpc": planned every period by the Controller
+
+PLANNED = {"kinematic.kind": "nmpc", "controller.kind": "pid", "simulation.control": "sampled", "simulation.duration": 2.0}
+
+
+@pytest.fixture(scope="module")
+def planned_run(nmpc):
+    """A 2 s paper-sine run under the NMPC over a PID speed loop, with every plan the Controller asked for."""
+    import nftsm
+
+    plans = []
+    original = nmpc.NmpcPlanner.plan
+
+    def recording(self, t, pose, speeds):
+        block = original(self, t, pose, speeds)
+        plans.append(block)
+        return block
+
+    patch = pytest.MonkeyPatch()
+    patch.setattr(nmpc.NmpcPlanner, "plan", recording)
+    try:
+        result = nftsm.simulate("paper-sine", PLANNED)
+    finally:
+        patch.undo()
+    return result, np.array(plans)
+
+
+@pytest.mark.slow
+def test_the_controller_plans_at_the_period_and_commands_the_plan_in_between(planned_run):
+    """One plan every 50 samples of 1 ms from t = 0 (41 in 2 s), each starting from the measured
+    speeds; between plans v_c and w_c are the plan's line v0 + a (t - t0), w0 + alpha (t - t0)."""
+    result, plans = planned_run
+    assert plans.shape == (41, 5)
+    assert np.allclose(plans[:, 0], 0.05 * np.arange(41), rtol=0, atol=1e-12)
+    t, v_c, w_c = (np.asarray(result[name]) for name in ("t", "v_c", "w_c"))
+    v, w = np.asarray(result["v"]), np.asarray(result["w"])
+    index = np.minimum(np.floor(t / 0.05 + 1e-9).astype(int), 40)
+    t0, v0, w0, a, alpha = plans[index].T
+    assert np.allclose(v0[::50], v[::50], rtol=0, atol=1e-12) and np.allclose(w0[::50], w[::50], rtol=0, atol=1e-12)
+    assert np.allclose(v_c, v0 + a * (t - t0), rtol=0, atol=1e-12)
+    assert np.allclose(w_c, w0 + alpha * (t - t0), rtol=0, atol=1e-12)
+    timing = result.provenance["planner"]
+    assert timing["kind"] == "nmpc" and timing["calls"] == 41 and timing["failures"] == 0
+    assert 0.0 < timing["median"] <= timing["p99"] <= timing["max"]
+
+
+@pytest.mark.slow
+def test_the_nmpc_over_a_pid_tracks_the_paper_sine(planned_run):
+    """From the paper's initial error (0.1 m, 0.2 m, 0.2 rad away) each pose error is under 2 cm (rad) in
+    the last 0.5 s of 2 s and under 5 mm (mrad) at the end."""
+    result, _ = planned_run
+    for name in ("x_e", "y_e", "theta_e"):
+        error = np.abs(np.asarray(result[name]))
+        assert error[0] > 0.05
+        assert error[-500:].max() < 2e-2 and error[-1] < 5e-3, name
+
+
+@pytest.mark.slow
+def test_a_users_own_loop_around_the_controller_plans_the_same(nmpc, planned_run):
+    """Controller.step and Plant.advance in a loop of one's own reproduce simulate's samples to 1e-12:
+    the plans live in the Controller, not in the simulation."""
+    from nftsm import Controller, Plant
+
+    result, _ = planned_run
+    scenario = result.scenario
+    controller, plant = Controller.from_scenario(scenario), Plant.from_scenario(scenario)
+    records, _ = plant.run_sampled(controller.step)  # samples 0 .. 1999: the plan at 2 s is not asked for
+    assert records.shape == (2000, 6) and controller.planner.timing()["calls"] == 40
+    for column, name in zip(records.T[1:], ("x", "y", "theta", "v", "w")):
+        assert np.allclose(column, np.asarray(result[name])[:2000], rtol=0, atol=1e-12), name
+
+
+@pytest.mark.parametrize(("overrides", "message"), [
+    ({"simulation.control": "continuous"}, r"kinematic.kind='nmpc' plans at its own rate.*simulation.control='sampled'"),
+    ({"kinematic.nmpc.period": 0.0505}, r"kinematic.nmpc.period=0.0505 must be a whole number \(>= 1\) of simulation.sample_time=0.001"),
+    ({"kinematic.nmpc.period": 0.0}, r"period"),
+    ({"kinematic.nmpc.v_min": 4.0}, r"v_min \(4.0\) must be less than v_max \(3.0\)"),
+    ({"kinematic.nmpc.horizon": 0}, r"horizon"),
+    ({"sensor.pose_std": [0.01, 0.01, 0.0]}, r"kinematic.kind='nmpc' plans from the measurement it is given"),
+])
+def test_bad_nmpc_scenarios_are_refused_naming_the_field(overrides, message):
+    from nftsm.errors import ScenarioError
+    from nftsm.scenario.schema import load_scenario
+
+    with pytest.raises(ScenarioError, match=message):
+        load_scenario("paper-sine", {**PLANNED, **overrides})
+
+
+def test_a_planned_tracker_runs_in_the_python_loop_not_the_compiled_batch():
+    from nftsm.scenario.schema import load_scenario
+    from nftsm.simulation.batch import on_compiled_path
+
+    planned = load_scenario("paper-sine", PLANNED)
+    assert planned.in_python_loop and not on_compiled_path(planned)
+    lqr = load_scenario("paper-sine", {**PLANNED, "kinematic.kind": "lqr"})
+    assert not lqr.in_python_loop and on_compiled_path(lqr)
+
+
+@pytest.mark.slow
+def test_the_step_cost_of_a_planned_entrant_times_its_plans(nmpc):
+    """The timed steps hold PLANS plans; the mean step carries them, the median does not."""
+    from nftsm.scenario.schema import load_scenario
+    from nftsm.studies.league.compute import PLANS, step_cost
+
+    cost = step_cost(load_scenario("paper-sine", PLANNED), steps=10, warmup=5)
+    record = cost.record()
+    assert record["plan_calls"] == PLANS
+    assert 0.0 < record["plan_ms_median"] <= record["plan_ms_p99"]
+    assert cost.mean_us > cost.median_us
+
+
+def test_a_league_with_an_nmpc_entrant_stops_before_any_run_without_casadi(monkeypatch, tmp_path):
+    from nftsm.errors import LeagueError
+    from nftsm.studies.league.runner import run_league
+
+    real_import = builtins.__import__
+
+    def no_casadi(name, *args, **kwargs):
+        if name == "casadi":
+            raise ImportError("No module named 'casadi'")
+        return real_import(name, *args, **kwargs)
+
+    monkeypatch.setattr(builtins, "__import__", no_casadi)
+    with pytest.raises(LeagueError, match=r"entrant 'nmpc\+pid' \(kinematic.kind='nmpc'\): .*pip install \"nftsm\[mpc\]\""):
+        run_league("quick-league", tmp_path / "out", progress=False)
+    assert not (tmp_path / "out").exists() and not (tmp_path / "out.partial").exists()

@@ -35,6 +35,16 @@ motion by eq (4), with the measured speeds held (:func:`motion_points`, :func:`c
 exact to :math:`O(h^2)` where the command is smooth. Where a tracker switches (Regulated Pure
 Pursuit's rotation in place, say), the difference spans the switch, and the speed loop sees the
 jump divided by :math:`2h` for the evaluations within :math:`h` of it.
+
+Planned trackers
+----------------
+A tracker may plan at its own rate in Python (the NMPC of :mod:`nftsm.control.trackers.nmpc`,
+which calls CasADi): its :class:`Planning` gives the period of its plans and builds a
+:class:`Planner`. Every ``period`` the :class:`~nftsm.Controller` passes the measured pose and
+speeds to :meth:`Planner.plan`, which returns the tracker's new block, and the compiled command
+reads the plan from it until the next one. A scenario with a planned tracker runs in the sampled
+loop of :mod:`nftsm.simulation.loop` (``simulation.control = "sampled"``, the period a whole
+number of samples), where the Controller is; the compiled kernel alone cannot call Python.
 """
 
 from __future__ import annotations
@@ -42,7 +52,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 from numba import njit
@@ -67,6 +77,36 @@ def _lower_nothing(settings: BaseModel, scenario: Any) -> list[float]:
     return []
 
 
+class Planner(Protocol):
+    """What :attr:`Planning.build` returns: the Python half of a planned tracker (module docstring)."""
+
+    def reset(self) -> None:
+        """Forget every earlier plan (the Controller's reset)."""
+
+    def plan(self, t: float, pose: np.ndarray, speeds: np.ndarray) -> Sequence[float]:
+        """The tracker's block for the period from ``t``, planned from the measured ``(x, y, theta)`` and ``(v, w)``."""
+
+    def timing(self) -> dict[str, float]:
+        """``{"calls", "median", "p99", "max"}``: wall times (s) of :meth:`plan`'s solver calls so far."""
+
+
+@dataclass(frozen=True)
+class Planning:
+    """How a planned tracker plans (module docstring).
+
+    Attributes
+    ----------
+    period : callable
+        ``period(settings) -> float``: seconds between plans, a whole number of the scenario's
+        ``simulation.sample_time``.
+    build : callable
+        ``build(settings, scenario) -> Planner``.
+    """
+
+    period: Callable[[BaseModel], float]
+    build: Callable[[BaseModel, Any], Planner]
+
+
 @dataclass(frozen=True)
 class Tracker:
     """One kinematic tracker of the registry.
@@ -87,6 +127,8 @@ class Tracker:
     closed_form_rate : bool
         The kernel computes the command and its rate in closed form (``backstepping`` only);
         otherwise the rate is the central difference of the module docstring.
+    planning : Planning or None
+        For a tracker that plans in Python at its own rate (module docstring); None otherwise.
     """
 
     name: str
@@ -95,6 +137,7 @@ class Tracker:
     lower: Callable[[Any, Any], Sequence[float]] = _lower_nothing
     description: str = ""
     closed_form_rate: bool = False
+    planning: Planning | None = None
 
     def block(self, settings: BaseModel, scenario: Any) -> np.ndarray:
         """The lowered settings as a float64 array."""
@@ -109,7 +152,7 @@ TRACKERS: Registry[Tracker] = Registry(
 
 def register_tracker(name: str, command: Callable, settings: type[BaseModel] = NoSettings, *,
                      lower: Callable[[Any, Any], Sequence[float]] | None = None, description: str = "",
-                     replace: bool = False, closed_form_rate: bool = False) -> Tracker:
+                     replace: bool = False, closed_form_rate: bool = False, planning: Planning | None = None) -> Tracker:
     """Add a kinematic tracker, selectable as ``kinematic.kind = name``.
 
     Parameters
@@ -129,6 +172,9 @@ def register_tracker(name: str, command: Callable, settings: type[BaseModel] = N
         Allow replacing a registered tracker of the same name.
     closed_form_rate : bool
         Reserved for ``backstepping``, whose command the kernel computes inline.
+    planning : Planning, optional
+        For a tracker that plans in Python at its own rate (module docstring): ``command``
+        then reads the plan from its block.
 
     Returns
     -------
@@ -139,7 +185,7 @@ def register_tracker(name: str, command: Callable, settings: type[BaseModel] = N
     RegistrationError
         A bad or taken name, a command that is not compiled, or settings whose defaults fail.
     """
-    record = Tracker(name, command, settings, lower or _lower_nothing, description, closed_form_rate)
+    record = Tracker(name, command, settings, lower or _lower_nothing, description, closed_form_rate, planning)
     check_record(record, "kinematic tracker", compiled=("command",), lowering=False)
     return TRACKERS.add(record, replace=replace)
 

@@ -489,6 +489,22 @@ class Scenario(_Settings):
             if math.isfinite(self.actuator.rate_limit):
                 raise ValueError("actuator.rate_limit limits the controller's torque commands; with actuator.interface='velocity' "
                                  "the motors' loop makes the torques (actuator.torque_limit bounds them)")
+        planning = self.kinematic.tracker.planning
+        if planning is not None:
+            kind = self.kinematic.kind
+            if not sampled:
+                raise ValueError(f"kinematic.kind={kind!r} plans at its own rate in the sampled loop: it needs "
+                                 "simulation.control='sampled'")
+            period = planning.period(self.kinematic.settings)
+            sample_time = self.simulation.sample_time
+            ratio = period / sample_time
+            if round(ratio) < 1 or abs(ratio - round(ratio)) > 1e-9 * ratio:
+                raise ValueError(f"kinematic.{kind}.period={period!r} must be a whole number (>= 1) of "
+                                 f"simulation.sample_time={sample_time!r}")
+            if self.sensor.enabled:
+                raise ValueError(f"kinematic.kind={kind!r} plans from the measurement it is given; the ideal sensor's noise "
+                                 "(sensor.pose_std, sensor.speed_std) is drawn inside the compiled controller, after the plan: "
+                                 "set it to zero, or use a sensor kind (sensor.kind = 'encoders', 'external_pose')")
         if not self.sensor.sensed and self.observer.kind != "none":
             raise ValueError(f"observer.kind={self.observer.kind!r} estimates from sensor readings; it needs a sensor.kind other "
                              "than 'ideal' (encoders, gyro, external_pose)")
@@ -510,6 +526,15 @@ class Scenario(_Settings):
                     f"reference path covers t in [{first:g}, {last:g}] s; it must cover [0, simulation.duration={self.simulation.duration:g}]"
                 )
         return self
+
+    @property
+    def in_python_loop(self) -> bool:
+        """Whether a run steps through the sampled loop of :mod:`nftsm.simulation.sensed` rather than
+        the compiled kernel: a sensed run, a velocity-driven robot, or a kinematic tracker that plans in
+        Python (:class:`nftsm.control.tracking.Planning`) on a plant other than MuJoCo (whose runs
+        are that loop already)."""
+        planned = self.kinematic.tracker.planning is not None and self.robot.plant != "mujoco"
+        return self.sensor.sensed or self.actuator.interface == "velocity" or planned
 
     def to_dict(self) -> dict[str, Any]:
         """Plain dict (tuples as lists), the inverse of :func:`scenario_from_dict`."""

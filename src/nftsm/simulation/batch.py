@@ -47,9 +47,9 @@ METRIC_KEYS = RUN_METRIC_NAMES + METRICS_DICT_EXTRAS + ("diverged", "diverged_ti
 
 
 def on_compiled_path(scenario: Scenario) -> bool:
-    """Whether the scenario runs in the compiled batch (fixed-step RK4, not the MuJoCo plant, not sensed, torque-driven)."""
-    return (scenario.simulation.method == "rk4" and scenario.robot.plant != "mujoco" and not scenario.sensor.sensed
-            and scenario.actuator.interface == "torque")
+    """Whether the scenario runs in the compiled batch (fixed-step RK4, not the MuJoCo plant, not in the
+    Python loop: not sensed, torque-driven, its tracker planning nothing)."""
+    return scenario.simulation.method == "rk4" and scenario.robot.plant != "mujoco" and not scenario.in_python_loop
 
 
 def check_metrics_memory(scenario: Scenario) -> int:

@@ -159,6 +159,15 @@ class Controller:
         if scenario.sensor.sensed:
             self.estimation = estimation_of(scenario)
         self.estimate: tuple[np.ndarray, np.ndarray] | None = None
+        self.planner = None
+        planning = scenario.kinematic.tracker.planning
+        if planning is not None:
+            settings = scenario.kinematic.settings
+            self.planner = planning.build(settings, scenario)
+            start = int(self._params[L.P_TRACKER_OFFSET])
+            self._plan_block = slice(start, start + int(self._params[L.P_TRACKER_LENGTH]))
+            self._plan_lowered = self._params[self._plan_block].copy()
+            self._plan_every = round(planning.period(settings) / self.sample_time)
         self.reset()
 
     @classmethod
@@ -193,6 +202,10 @@ class Controller:
         if self.estimation is not None:
             self.estimation.reset()
             self.estimate = None
+        if self.planner is not None:
+            self.planner.reset()
+            self._params[self._plan_block] = self._plan_lowered
+            self._planned_at = -1
         if self._noisy:
             address = _thread_generator()
             ctypes.memmove(ctypes.addressof(self._saved), address, ctypes.sizeof(_RandomState))
@@ -320,6 +333,8 @@ class Controller:
             # numpy scalars cost numba's dispatcher more to type than floats: unpack arrays as floats
             x, y, theta = pose.tolist() if type(pose) is np.ndarray else pose
             v, w = speeds.tolist() if type(speeds) is np.ndarray else speeds
+            if self.planner is not None:
+                self._plan(t, x, y, theta, v, w)
             if self._noisy:
                 out1, out2, event = self._with_own_noise(entry, t, x, y, theta, v, w)
             else:
@@ -329,6 +344,14 @@ class Controller:
         if event != 0.0:
             self._singular(t)
         return np.array((out1, out2))
+
+    def _plan(self, t, x, y, theta, v, w) -> None:
+        """A planned tracker's new plan into its block, at every ``period``-th sample (once per sample)."""
+        k = self.samples_taken
+        if k % self._plan_every or k == self._planned_at:
+            return
+        self._params[self._plan_block] = self.planner.plan(float(t), np.array((x, y, theta)), np.array((v, w)))
+        self._planned_at = k
 
     def _with_own_noise(self, entry, t, x, y, theta, v, w):
         address = _thread_generator()

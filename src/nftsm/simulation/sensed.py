@@ -1,7 +1,9 @@
 """Runs of the robot as a real one: behind its sensors, behind its motors' velocity loop, in the sampled loop.
 
-A scenario whose ``sensor.kind`` names sensor kinds (not ``"ideal"``), or whose
-``actuator.interface`` is ``"velocity"``, runs here. :class:`SensedPlant` steps the plant one
+A scenario whose ``sensor.kind`` names sensor kinds (not ``"ideal"``), whose
+``actuator.interface`` is ``"velocity"``, or whose kinematic tracker plans in Python at its own
+rate (``kinematic.kind = "nmpc"``; :class:`nftsm.control.tracking.Planning`) runs here
+(:attr:`Scenario.in_python_loop <nftsm.scenario.schema.Scenario.in_python_loop>`). :class:`SensedPlant` steps the plant one
 ``simulation.dt`` at a time, lets every sensor follow the true state (the encoders integrate the
 distance driven) and reads the raw measurement at each control sample; the
 :class:`~nftsm.Controller` turns it into a pose and speeds
@@ -165,8 +167,8 @@ class MeasuredController:
 
 
 def simulate_sensed(scenario: Scenario | str, overrides=None):
-    """Simulate a sensed scenario (``sensor.kind`` other than ``"ideal"``) or one of a velocity-driven
-    robot (``actuator.interface = "velocity"``) through the sampled loop.
+    """Simulate a sensed scenario (``sensor.kind`` other than ``"ideal"``), one of a velocity-driven
+    robot (``actuator.interface = "velocity"``) or one whose tracker plans in Python through the sampled loop.
 
     Parameters
     ----------
@@ -183,7 +185,8 @@ def simulate_sensed(scenario: Scenario | str, overrides=None):
         ``tau1, tau2`` are the motors' torques at the sample, ``tau1_cmd, tau2_cmd`` the commanded
         wheel speeds in rad/s), the RBF weights, and in the provenance of a sensed run
         ``"estimation"``: the RMS over the run of the estimate's errors (``pose_rms`` of x, y,
-        theta; ``speed_rms`` of v, w).
+        theta; ``speed_rms`` of v, w); under a planned tracker ``"planner"``: its kind and its
+        solver's wall times (s) per plan, ``calls, median, p99, max`` and ``failures``.
 
     Raises
     ------
@@ -240,6 +243,8 @@ def simulate_sensed(scenario: Scenario | str, overrides=None):
         rms = np.sqrt(np.mean(errors**2, axis=0))
         provenance.update({"sensors": list(scenario.sensor.kinds), "observer": scenario.observer.kind,
                            "estimation": {"pose_rms": rms[:3].tolist(), "speed_rms": rms[3:].tolist()}})
+    if controller.planner is not None:
+        provenance["planner"] = {"kind": scenario.kinematic.kind, **controller.planner.timing()}
     if velocity:
         index = {name: i for i, name in enumerate(L.SIGNALS)}
         torques = np.array(servo.first_torques + [servo.torques])

@@ -86,7 +86,7 @@ def simulate(scenario: Scenario | str, overrides: dict | list[str] | None = None
     else:  # a Scenario changed without validation (model_construct, object.__setattr__) must not run
         scenario = load_scenario(scenario)
     check_memory(scenario)
-    if scenario.sensor.sensed or scenario.actuator.interface == "velocity":
+    if scenario.in_python_loop:
         from nftsm.simulation.sensed import simulate_sensed
 
         return simulate_sensed(scenario)

@@ -471,3 +471,137 @@ class UnicycleNmpc:
             s = np.asarray(self._rk4(s, u)).ravel()
             out.append(s)
         return np.array(out)
+
+
+# -- the registry tracker ----------------------------------------------------------------------
+
+from typing import Literal  # noqa: E402
+
+from pydantic import Field, field_validator, model_validator  # noqa: E402
+
+from nftsm.control.settings import LawSettings, finite_non_negative, finite_positive  # noqa: E402
+from nftsm.control.tracking import Planning, compiled_taking_functions, register_tracker  # noqa: E402
+
+PLAN_FIELDS = ("t0", "v0", "w0", "a", "alpha")
+"""The tracker's block: the plan's start time and speeds and its accelerations over its first interval."""
+
+WEIGHT_FIELDS = tuple(NmpcWeights.__dataclass_fields__)
+BOUND_FIELDS = tuple(NmpcBounds.__dataclass_fields__)
+
+
+class NmpcSettings(LawSettings):
+    """The table ``[kinematic.nmpc]``: the horizon, the rate of the plans, the cost weights
+    (:class:`NmpcWeights`), the bounds (:class:`NmpcBounds`) and the solver."""
+
+    horizon: int = Field(20, ge=1, description="Intervals N of the horizon, >= 1.")
+    period: float = Field(0.05, description="Interval length h (s), > 0, and the time between plans (20 Hz by default); "
+                                            "a whole number of simulation.sample_time.")
+    solver: Literal["sqp", "ipopt"] = Field(DEFAULT_SOLVER, description="CasADi's sqpmethod with qrqp, or IPOPT.")
+    position: float = Field(NmpcWeights.position, description="q_p on the squared position error, >= 0.")
+    heading: float = Field(NmpcWeights.heading, description="q_theta on 2(1 - cos(theta - theta_r)), >= 0.")
+    speed: float = Field(NmpcWeights.speed, description="q_v on (v - v_r)^2, >= 0.")
+    angular_speed: float = Field(NmpcWeights.angular_speed, description="q_w on (w - w_r)^2, >= 0.")
+    acceleration: float = Field(NmpcWeights.acceleration, description="r_a on a^2, >= 0.")
+    angular_acceleration: float = Field(NmpcWeights.angular_acceleration, description="r_alpha on alpha^2, >= 0.")
+    acceleration_rate: float = Field(NmpcWeights.acceleration_rate, description="rho_a on (a_k - a_{k-1})^2, >= 0.")
+    angular_acceleration_rate: float = Field(NmpcWeights.angular_acceleration_rate,
+                                             description="rho_alpha on (alpha_k - alpha_{k-1})^2, >= 0.")
+    terminal: float = Field(NmpcWeights.terminal, description="Factor c_N of the last node's tracking terms, >= 0.")
+    v_min: float = Field(NmpcBounds.v_min, description="Least forward speed (m/s), finite, < v_max.")
+    v_max: float = Field(NmpcBounds.v_max, description="Greatest forward speed (m/s), > 0.")
+    w_max: float = Field(NmpcBounds.w_max, description="Greatest turn rate magnitude (rad/s), > 0.")
+    a_max: float = Field(NmpcBounds.a_max, description="Greatest forward acceleration magnitude (m/s^2), > 0.")
+    alpha_max: float = Field(NmpcBounds.alpha_max, description="Greatest angular acceleration magnitude (rad/s^2), > 0.")
+
+    @field_validator(*WEIGHT_FIELDS)
+    @classmethod
+    def _non_negative(cls, value: float, info) -> float:
+        return finite_non_negative(info.field_name, value)
+
+    @field_validator("period", "v_max", "w_max", "a_max", "alpha_max")
+    @classmethod
+    def _positive(cls, value: float, info) -> float:
+        return finite_positive(info.field_name, value)
+
+    @field_validator("v_min")
+    @classmethod
+    def _finite(cls, value: float) -> float:
+        if not math.isfinite(value):
+            raise ValueError(f"v_min must be finite; got {value!r}")
+        return value
+
+    @model_validator(mode="after")
+    def _speed_range(self):
+        if self.v_min >= self.v_max:
+            raise ValueError(f"v_min ({self.v_min!r}) must be less than v_max ({self.v_max!r})")
+        return self
+
+    def weights(self) -> NmpcWeights:
+        """The cost weights."""
+        return NmpcWeights(**{name: getattr(self, name) for name in WEIGHT_FIELDS})
+
+    def bounds(self) -> NmpcBounds:
+        """The bounds."""
+        return NmpcBounds(**{name: getattr(self, name) for name in BOUND_FIELDS})
+
+
+@compiled_taking_functions
+def nmpc_tracker(sampler, params, t, x, y, theta, v, w, settings):
+    r"""The plan in the block (:data:`PLAN_FIELDS`): :math:`v_c = v_0 + a(t - t_0)`,
+    :math:`\omega_c = \omega_0 + \alpha(t - t_0)` (:class:`NmpcCommand`), whose central
+    difference is the plan's ``(a, alpha)``."""
+    tau = t - settings[0]
+    return settings[1] + settings[3] * tau, settings[2] + settings[4] * tau
+
+
+def _reference_sampler(scenario):
+    record = scenario.reference.record
+    block = record.block(scenario.reference.settings)
+    return lambda tau: record.sample(float(tau), block)
+
+
+def lower_nmpc(settings: NmpcSettings, scenario) -> list[float]:
+    """The block before the first plan: the reference's speeds at t = 0, held."""
+    sample = _reference_sampler(scenario)(0.0)
+    return [0.0, float(sample[3]), float(sample[4]), 0.0, 0.0]
+
+
+class NmpcPlanner:
+    """The NMPC as a planned tracker (:class:`nftsm.control.tracking.Planner`): every ``period``, a
+    :class:`UnicycleNmpc` solve from the measured pose and speeds along the scenario's reference.
+
+    Parameters
+    ----------
+    settings : NmpcSettings
+    scenario : Scenario
+    """
+
+    def __init__(self, settings: NmpcSettings, scenario):
+        self.settings = settings
+        self.period = settings.period
+        self.solver = UnicycleNmpc(settings.horizon, settings.period, settings.weights(), settings.bounds(), settings.solver)
+        self._sample = _reference_sampler(scenario)
+        self._offsets = settings.period * np.arange(settings.horizon + 1)
+        self.failures = 0
+
+    def reset(self) -> None:
+        self.solver.reset()
+        self.failures = 0
+
+    def plan(self, t: float, pose, speeds) -> list[float]:
+        state = np.concatenate((np.asarray(pose, dtype=float), np.asarray(speeds, dtype=float)))
+        references = np.array([self._sample(t + offset)[:REFERENCE_FIELDS] for offset in self._offsets])
+        command = self.solver.solve(t, state, references)
+        self.failures += not command.success
+        return [float(t), float(state[3]), float(state[4]), command.a, command.alpha]
+
+    def timing(self) -> dict[str, float]:
+        """:meth:`UnicycleNmpc.timing`, with ``failures``: the solves its solver did not report converged."""
+        return {**self.solver.timing(), "failures": self.failures}
+
+
+register_tracker(
+    "nmpc", nmpc_tracker, NmpcSettings, lower=lower_nmpc,
+    planning=Planning(period=lambda settings: settings.period, build=NmpcPlanner),
+    description="Nonlinear MPC of the unicycle with acceleration inputs (CasADi), planned every period, warm-started.",
+)

@@ -71,7 +71,8 @@ def markdown_table(cells: list[list[str]]) -> list[str]:
 
 def tuning_table(tuning: dict[str, Any]) -> list[list[str]]:
     """Header and rows of the tuning table: trials, best objective, the own gains' objective, gains, compute cost."""
-    header = ["entrant", "trials", "feasible trials", "best objective", "own gains' objective", "tuned gains", "µs per step"]
+    header = ["entrant", "trials", "feasible trials", "best objective", "own gains' objective", "tuned gains",
+              "µs per step (median / mean)", "plan ms (median / p99)"]
     rows = []
     for part in tuning["entrants"]:
         if part["trials"] == 0:
@@ -81,8 +82,10 @@ def tuning_table(tuning: dict[str, Any]) -> list[list[str]]:
             gains = ("none feasible: own gains " if part["fallback"] else "") + gains
             best = fmt(part["best_objective"])
         own = fmt(part["baseline_objective"]) if part["trials"] else "-"
+        mean = part.get("us_per_step_mean", math.nan)
+        plan = f"{part['plan_ms_median']:.3g} / {part['plan_ms_p99']:.3g}" if "plan_ms_median" in part else "-"
         rows.append([f"`{part['entrant']}`", str(part["trials"]), str(part["feasible_trials"]), best, own, gains,
-                     f"{part['us_per_step']:.3g}"])
+                     f"{part['us_per_step']:.3g} / {mean:.3g}", plan])
     return [header, *rows]
 
 
@@ -141,10 +144,10 @@ def pareto_figures(summary: Sequence[dict[str, Any]], tuning: dict[str, Any], fa
     import matplotlib.pyplot as plt
 
     index = index_summary(summary)
-    cost = {part["entrant"]: part["us_per_step"] for part in tuning["entrants"]}
+    cost = {part["entrant"]: part.get("us_per_step_mean", part["us_per_step"]) for part in tuning["entrants"]}
     names = list(cost)
     figures = []
-    for other, label in (("torque_rate", "torque rate (N m/s), median"), ("compute", "µs per controller step (median)")):
+    for other, label in (("torque_rate", "torque rate (N m/s), median"), ("compute", "µs per controller step (mean)")):
         columns = min(4, len(families))
         rows_n = math.ceil(len(families) / columns)
         fig, axes = plt.subplots(rows_n, columns, figsize=(3.6 * columns, 3.2 * rows_n), squeeze=False)

@@ -37,7 +37,7 @@ import numpy as np
 from nftsm.errors import LeagueError
 from nftsm.files import write_atomic
 from nftsm.folders import FolderLock, check_output_target, remove_leftovers, staged_folder
-from nftsm.studies.league.compute import step_cost_us
+from nftsm.studies.league.compute import step_cost
 from nftsm.studies.league.families import get_family
 from nftsm.studies.league.seeds import check_disjoint, family_seed, training_seed
 from nftsm.studies.league.spec import Entrant, League, LeagueSpec, add_league_metrics, load_league
@@ -171,7 +171,7 @@ def tune_part(league: League, entrant: Entrant, conditions: list[dict[str, Any]]
         record.update({"trials": 0, "baseline_gains": {}, "baseline_objective": math.nan, "baseline_feasible": None,
                        "gains": {}, "best_objective": math.nan, "fallback": False, "feasible_trials": 0})
         scenario = entrant.scenario
-    record["us_per_step"] = step_cost_us(scenario)
+    record.update(step_cost(scenario).record())
     return record
 
 
@@ -244,7 +244,8 @@ def run_league(
     Raises
     ------
     LeagueError
-        A bad spec or option, or ``OUT.partial/`` holding another league's parts with ``resume``.
+        A bad spec or option, an entrant whose planner cannot be built (CasADi missing for the NMPC), or
+        ``OUT.partial/`` holding another league's parts with ``resume``.
     ResultFolderError
         ``out`` holds something else, or an earlier league without ``overwrite``.
     """
@@ -260,6 +261,7 @@ def run_league(
     from nftsm.studies.sweep.store import check_pyarrow
 
     check_pyarrow()
+    check_planners(league)
     out = Path(out)
     check_output_target(out, overwrite, COMMAND)
     partial = partial_folder(out)
@@ -268,6 +270,18 @@ def run_league(
     with FolderLock(partial / ".nftsm.lock", partial):
         return _run_locked(league, out, partial, resume=resume, overwrite=overwrite, workers=workers, progress=progress,
                            command=command, started=started, load_start=load_start)
+
+
+def check_planners(league: League) -> None:
+    """Build the planner of every entrant whose tracker plans in Python (the NMPC), so that a missing
+    optional dependency stops the league before any run (:class:`LeagueError` naming the entrant)."""
+    for entrant in league.entrants:
+        kinematic = entrant.scenario.kinematic
+        if kinematic.tracker.planning is not None:
+            try:
+                kinematic.tracker.planning.build(kinematic.settings, entrant.scenario)
+            except ImportError as error:
+                raise LeagueError(f"entrant {entrant.name!r} (kinematic.kind={kinematic.kind!r}): {error}") from None
 
 
 def _prepare_partial(league: League, partial: Path, resume: bool) -> None:
