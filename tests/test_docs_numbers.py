@@ -513,8 +513,19 @@ def test_embedded_object_sizes(precision):
     from nftsm.cli.docgen import SLOW_SECTIONS, section
 
     name = f"object sizes: {precision}"
-    assert section(page("embedded.md"), name) == SLOW_SECTIONS["docs/embedded.md"][name](), \
-        "run: python -m nftsm.cli.docgen docs --embedded (docs/embedded.md's object sizes are stale)"
+    documented, fresh = section(page("embedded.md"), name), SLOW_SECTIONS["docs/embedded.md"][name]()
+    stale = "run: python -m nftsm.cli.docgen docs --embedded (docs/embedded.md's object sizes are stale)"
+
+    def cells(table):
+        rows = [[cell.strip() for cell in line.strip("|").split("|")] for line in table.strip().splitlines()[2:]]
+        return [(row[0], [int(cell.removesuffix(" B").replace(",", "")) for cell in row[1:]]) for row in rows]
+
+    documented_rows, fresh_rows = cells(documented), cells(fresh)
+    assert [target for target, _ in documented_rows] == [target for target, _ in fresh_rows], stale
+    # numba optimises the IR for the exporting machine's CPU before retargeting it, so sizes move by
+    # some percent between machines (docs/embedded.md); a change of the exported code moves them more
+    for (target, sizes), (_, now) in zip(documented_rows, fresh_rows):
+        assert sizes == pytest.approx(now, rel=0.2), f"{target}: {sizes} documented, {now} now; {stale}"
 
 
 def test_elf_section_sizes_reads_an_object(tmp_path):
