@@ -59,12 +59,13 @@ def wait_for(condition, seconds: float, what: str) -> None:
         time.sleep(0.01)
 
 
-def offline_loop(scenario, interface: str, n: int, answered=None):
+def offline_loop(scenario, interface: str, n: int, answered=None, skipped=()):
     """The loop of ``nftsm ros2`` + ``nftsm ros2-sim`` without DDS: the same messages, serialised and decoded.
 
     Each sample's odometry goes through CDR bytes and :class:`~nftsm.ros2.convert.OdometryReader`,
     each command through CDR bytes; ``answered[k]`` (default ``k``, lockstep) is the sample
-    whose command the plant holds over sample ``k`` (-1: zero). Returns ``records`` ``(n, 6)``
+    whose command the plant holds over sample ``k`` (-1: zero); the controller takes no step at
+    the samples ``skipped`` (whose odometry it never read, as ``nftsm ros2`` reports them). Returns ``records`` ``(n, 6)``
     and ``inputs`` ``(n, 2)`` as :class:`~nftsm.ros2.sim.SimRun` has them.
     """
     from nftsm.ros2 import convert
@@ -86,6 +87,10 @@ def offline_loop(scenario, interface: str, n: int, answered=None):
         if interface == "velocity" and k > 0:
             speeds = tuple(inputs[k - 1])
         records[k] = (t, *pose, *speeds)
+        if k in skipped:
+            inputs[k] = commands[answered[k]] if answered[k] >= 0 else (0.0, 0.0)
+            state = plant.advance(state, inputs[k], t, sample_time)
+            continue
         wire = m.Odometry.deserialize(convert.odometry_message(k * sample_ns, pose, speeds).serialize())
         _, measured_pose, measured_speeds = reader.read(wire)
         u = controller.step(t, measured_pose, measured_speeds)

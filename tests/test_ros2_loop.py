@@ -7,6 +7,7 @@ its own. The two participants run as two processes of the command line.
 from __future__ import annotations
 
 import logging
+import re
 import signal
 import subprocess
 import threading
@@ -105,7 +106,12 @@ def test_realtime_loop_is_the_loop_of_its_recorded_schedule(domain, tmp_path):
     assert sim_status == 0 and status == 0, sim_out + sim_err + out + err
     got_records, got_inputs, answered = read_record(tmp_path / "run.csv")
     assert len(answered) == n and list(answered[:2]) == [0, 0] and np.all(answered[2:] <= np.arange(1, n - 1))
-    records, inputs = offline_loop(scenario, "effort", n, answered)
+    # a loaded machine may keep the controller from reading an odometry message in time: it then
+    # steps once for two samples and names the sample it skipped; the replay skips it too
+    listed = re.search(r"skipped samples k = ([\d, ]+)", out)
+    skipped = {int(k) for k in listed.group(1).split(",")} if listed else set()
+    assert len(skipped) == int(re.search(r"(\d+) skipped samples", out).group(1))
+    records, inputs = offline_loop(scenario, "effort", n, answered, skipped)
     assert np.array_equal(got_records, records) and np.array_equal(got_inputs, inputs)
     on_time = np.mean(answered[2:] == np.arange(1, n - 1))
     assert on_time > 0.9, f"only {on_time:.0%} of the commands arrived within their sample"

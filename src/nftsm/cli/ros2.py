@@ -164,6 +164,8 @@ def ros2(scenario, interface, cmd_vel, domain, rate, overrides, effort_topic, wh
     click.echo(f"nftsm ros2: {summary.steps} steps ({summary.reason}), t = {summary.last_time:.6g} s; {summary.timeouts} command timeouts, "
                f"{summary.limited} limited, {summary.skipped_samples} skipped samples, {summary.repeated} repeated; "
                f"odometry to command median {latency['median_us']:.0f} us, p99 {latency['p99_us']:.0f} us")
+    if summary.skipped:
+        click.echo("nftsm ros2: skipped samples k = " + ", ".join(map(str, summary.skipped)))
 
 
 @click.command("ros2-sim")

@@ -143,6 +143,8 @@ class ControllerSummary:
         Odometry messages older than the last answered sample.
     skipped_samples : int
         Samples without odometry between two answered ones.
+    skipped : list of int
+        Those samples, in order.
     off_grid : int
         Odometry stamps more than a quarter sample off the controller's grid.
     timeouts : int
@@ -170,6 +172,7 @@ class ControllerSummary:
     last_time: float = float("nan")
     reason: str = ""
     latencies_ns: list = field(default_factory=list)
+    skipped: list = field(default_factory=list)
 
     def latency(self) -> dict[str, float]:
         """Median and 99th percentile of :attr:`latencies_ns`, in microseconds."""
@@ -349,6 +352,7 @@ class ControllerParticipant:
                     LOGGER.warning("odometry skipped %d sample(s) before t=%.4f s; the controller steps once per message", gap,
                                    k * self.sample_time)
                 summary.skipped_samples += gap
+                summary.skipped.extend(range(state["k"] + 1, k))
             if self.imu:
                 for reading in take_all(imu):
                     state["yaw_rate"] = reading.angular_velocity.z
