@@ -49,6 +49,7 @@ from typing import Any
 import numpy as np
 from pydantic import BaseModel
 
+from nftsm.jit.compile import compiled
 from nftsm.records import Registry, check_record
 from nftsm.validation import SettingsModel
 
@@ -192,8 +193,10 @@ def kind_generator(seed: int, name: str) -> np.random.Generator:
     return np.random.default_rng([int(seed), zlib.crc32(name.encode())])
 
 
+@compiled
 def wrap_pi(angle: float) -> float:
-    """``angle`` wrapped to [-pi, pi)."""
+    """``angle`` wrapped to [-pi, pi): ``(angle + pi) % (2 pi) - pi`` with Python's ``%``, compiled (the
+    sensors and the estimation's compiled step call it alike)."""
     return (angle + math.pi) % (2.0 * math.pi) - math.pi
 
 
