@@ -1,13 +1,18 @@
 """The scenario's :class:`~nftsm.Controller` as C-ABI functions in an LLVM module, from the kernel's own compiled functions.
 
-Three numba ``cfunc`` entries are compiled around :func:`nftsm.kernel.component.controller_step`
+Three numba ``cfunc`` entries (four for a sensed scenario) are compiled around :func:`nftsm.kernel.component.controller_step`
 (no equation is copied): ``step`` wraps the caller's memory as arrays (``numba.carray``) and
 calls it with the scenario's functions (its speed-loop law and reference kind,
 :func:`nftsm.kernel.kinds.loop_functions`) given as numba dispatchers (so they are linked in and
 inlined, not called through pointers) and the scenario's parameter vector as a global
 constant array (numba freezes a global array into the module, and LLVM folds the branches
 the scenario does not take); ``init`` copies the state of :meth:`Controller.reset` into the
-caller's memory; ``singular`` reads the law's event flag of the last step.
+caller's memory; ``singular`` reads the law's event flag of the last step. For a sensed
+scenario (``sensor.kind`` other than ``"ideal"``), ``step_measured`` takes the raw measurement
+(:data:`nftsm.sensing.sensors.RAW_FIELDS`) and runs
+:func:`nftsm.sensing.estimation.estimation_update`, with the observer kind's compiled update
+linked in and the estimation's block a global constant array, then ``controller_step`` on its
+estimate: what :meth:`Controller.step_measured <nftsm.Controller.step_measured>` runs.
 
 In single precision (``precision="single"``) the same entries are compiled from the
 single-precision versions of the same functions (:func:`nftsm.jit.precision.single_precision`:
@@ -15,7 +20,8 @@ float32 throughout, or the compile fails), on float32 memory, arguments and para
 
 The caller's memory (``nftsm_controller``) is ``struct_values`` values of the precision's type:
 the controller's work array (:func:`nftsm.kernel.component.work_layout`: memory, state, rate,
-signals), padded to an even length, then the delay queue (``DELAY_SAMPLES + 1`` rows of 2).
+signals), padded to an even length, then the delay queue (``DELAY_SAMPLES + 1`` rows of 2),
+then, for a sensed scenario, the estimation's state (:data:`nftsm.sensing.estimation.STATE_FIELDS`).
 Nothing else is kept anywhere: no global mutable state, no heap.
 """
 
@@ -31,12 +37,15 @@ from nftsm.kernel import layout as L
 from nftsm.kernel.component import OUTPUT_CODES, work_layout
 from nftsm.kernel.lowering import build_parameters, initial_state
 from nftsm.scenario.schema import Scenario
+from nftsm.sensing.estimation import Estimation
 
 STEP = "nftsm_controller_step"
 INIT = "nftsm_controller_init"
 SINGULAR = "nftsm_controller_singular"
 SIZE = "nftsm_controller_size"
+STEP_MEASURED = "nftsm_controller_step_measured"
 ENTRIES = (STEP, INIT, SINGULAR)
+"""The entries of every export; a sensed scenario's adds :data:`STEP_MEASURED`."""
 PRECISIONS = ("double", "single")
 C_TYPES = {"double": "double", "single": "float"}
 VALUE_BYTES = {"double": 8, "single": 4}
@@ -63,6 +72,10 @@ class CompiledController:
         ``"torque"`` or ``"velocity"``.
     precision : str
         ``"double"`` or ``"single"``.
+    entries : tuple of str
+        The entries defined: :data:`ENTRIES`, and :data:`STEP_MEASURED` for a sensed scenario.
+    estimation_values : int
+        Values of the estimation's state at the end of the memory (0 unless sensed).
     """
 
     ir: str
@@ -72,6 +85,13 @@ class CompiledController:
     scenario_name: str
     output: str
     precision: str = "double"
+    entries: tuple[str, ...] = ENTRIES
+    estimation_values: int = 0
+
+    @property
+    def sensed(self) -> bool:
+        """Whether the object takes raw measurements (``nftsm_controller_step_measured``)."""
+        return STEP_MEASURED in self.entries
 
     @property
     def c_type(self) -> str:
@@ -84,8 +104,15 @@ class CompiledController:
         return VALUE_BYTES[self.precision] * self.struct_values
 
 
-def check_exportable(scenario: Scenario) -> None:
+def check_exportable(scenario: Scenario, precision: str = "double") -> None:
     """Refuse what the C controller cannot do the same as :class:`~nftsm.Controller`.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The scenario.
+    precision : str
+        ``"double"`` or ``"single"``.
 
     Raises
     ------
@@ -94,7 +121,8 @@ def check_exportable(scenario: Scenario) -> None:
         numba's Mersenne-Twister generator, whose state lives in the Python runtime; the
         embedded controller reads a real sensor, which has its own noise. A law that is
         plain Python (not numba-compiled) cannot be compiled into C. A kinematic tracker other than
-        eq (7) (it searches the reference and may allocate).
+        eq (7) (it searches the reference and may allocate). A sensed scenario in single precision:
+        its estimation (odometry summed over a run, the observers) is exported in double only.
     """
     if scenario.sensor.enabled:
         raise ScenarioError(
@@ -114,6 +142,12 @@ def check_exportable(scenario: Scenario) -> None:
             f"export-controller: the law {law.name!r} is plain Python (a ctypes callback), which cannot be compiled into C; "
             "register it as a numba @njit function"
         )
+    if scenario.sensor.sensed and precision != "double":
+        raise ScenarioError(
+            f"export-controller: precision={precision!r} with sensor.kind={list(scenario.sensor.kinds)!r}: the estimation "
+            "of a sensed scenario (odometry, observer) is exported in double precision only; export it with "
+            "--precision double, or with sensor.kind='ideal' (then step takes the pose and speeds) in single"
+        )
 
 
 @dataclass(frozen=True)
@@ -121,10 +155,11 @@ class _Memory:
     """Layout of a controller's memory: the work array, padded to an even length, then the delay queue."""
 
     params: np.ndarray
-    initial: np.ndarray  # Controller.reset: work zero but the controller's state, queue empty
+    initial: np.ndarray  # Controller.reset: work zero but the controller's state, queue empty, estimation reset
     work_length: int
     queue_rows: int
     event_index: int
+    estimation: Estimation | None = None
 
     @property
     def total(self) -> int:
@@ -133,18 +168,28 @@ class _Memory:
     @property
     def queue_start(self) -> int:
         """First row of the queue in the memory seen as rows of 2."""
-        return (self.total - 2 * self.queue_rows) // 2
+        return (self.work_length + self.work_length % 2) // 2
+
+    @property
+    def estimation_start(self) -> int:
+        """First value of the estimation's state (the end of the queue)."""
+        return 2 * (self.queue_start + self.queue_rows)
 
 
 def _memory(scenario: Scenario) -> _Memory:
+    from nftsm.simulation.component import estimation_of
+
     params = build_parameters(scenario)
     dim = L.plant_dim(int(params[L.P_PLANT_KIND]))
     controller_initial = initial_state(scenario, params)[dim:]
     state, _, signals, work_length = work_layout(controller_initial.shape[0])
     queue_rows = scenario.simulation.delay_samples + 1
-    initial = np.zeros(work_length + work_length % 2 + 2 * queue_rows)
+    estimation = estimation_of(scenario) if scenario.sensor.sensed else None
+    estimation_initial = estimation.initial_state() if estimation is not None else np.zeros(0)
+    initial = np.zeros(work_length + work_length % 2 + 2 * queue_rows + estimation_initial.shape[0])
     initial[state] = controller_initial
-    return _Memory(params, initial, work_length, queue_rows, signals.start + L.S_EVENT)
+    initial[initial.shape[0] - estimation_initial.shape[0]:] = estimation_initial
+    return _Memory(params, initial, work_length, queue_rows, signals.start + L.S_EVENT, estimation)
 
 
 def _checked_step(scenario: Scenario, output: str, precision: str):
@@ -159,7 +204,7 @@ def _checked_step(scenario: Scenario, output: str, precision: str):
         raise ScenarioError(f"export-controller: output must be one of {', '.join(OUTPUT_CODES)}; got {output!r}")
     if precision not in PRECISIONS:
         raise ScenarioError(f"export-controller: precision must be one of {', '.join(PRECISIONS)}; got {precision!r}")
-    check_exportable(scenario)
+    check_exportable(scenario, precision)
     law, reference, disturbance, tracker = loop_functions(scenario)
     if precision == "single":  # libm's float functions in both modes (nftsm.jit.mathmode)
         functions = (single_precision(scenario.controller.law.speed_loop), single_precision(reference), single_precision(disturbance),
@@ -182,7 +227,7 @@ def in_process_controller(scenario: Scenario, output: str = "torque", precision:
     params = layout.params.astype(dtype)
     memory = layout.initial.astype(dtype)
     work = memory[:layout.work_length]
-    queue = memory.reshape(-1, 2)[layout.queue_start:]
+    queue = memory.reshape(-1, 2)[layout.queue_start:layout.queue_start + layout.queue_rows]
     code = OUTPUT_CODES[output]
 
     def step(t, pose, speeds):
@@ -225,6 +270,7 @@ def compile_controller(scenario: Scenario, output: str = "torque", precision: st
     work_length = layout.work_length
     rows = total // 2
     queue_start = layout.queue_start
+    queue_end = queue_start + layout.queue_rows
     event_index = layout.event_index
     code = OUTPUT_CODES[output]
     # numba freezes these arrays of the closure into the module as constants
@@ -235,7 +281,7 @@ def compile_controller(scenario: Scenario, output: str = "torque", precision: st
 
     def step(memory, t, pose, speeds, command):
         work = carray(memory, (total,))[:work_length]
-        queue = carray(memory, (rows, 2))[queue_start:]
+        queue = carray(memory, (rows, 2))[queue_start:queue_end]
         p = carray(pose, (3,))
         s = carray(speeds, (2,))
         out = carray(command, (2,))
@@ -252,13 +298,57 @@ def compile_controller(scenario: Scenario, output: str = "torque", precision: st
         return intc(carray(memory, (total,))[event_index] != 0.0)
 
     options = {"nopython": True, "error_model": "numpy", "no_cpython_wrapper": True}
-    entries = (
-        cfunc(types.void(real_p, real, real_p, real_p, real_p), **options)(step),
-        cfunc(types.void(real_p), **options)(init),
-        cfunc(intc(real_p), **options)(singular),
-    )
-    ir = _link([(entry, name) for entry, name in zip(entries, ENTRIES, strict=True)], C_TYPES[precision])
-    return CompiledController(ir, total, work_length, layout.queue_rows, scenario.name, output, precision)
+    entries = [
+        (cfunc(types.void(real_p, real, real_p, real_p, real_p), **options)(step), STEP),
+        (cfunc(types.void(real_p), **options)(init), INIT),
+        (cfunc(intc(real_p), **options)(singular), SINGULAR),
+    ]
+    if layout.estimation is not None:
+        entries.append((cfunc(intc(real_p, real, real_p, real_p), **options)(_step_measured(layout, kinds, step_function, code, PARAMS)),
+                        STEP_MEASURED))
+    ir = _link(entries, C_TYPES[precision])
+    estimation_values = total - layout.estimation_start
+    return CompiledController(ir, total, work_length, layout.queue_rows, scenario.name, output, precision,
+                              tuple(name for _, name in entries), estimation_values)
+
+
+def _step_measured(layout: _Memory, kinds, step_function, code: int, PARAMS: np.ndarray):
+    """The Python function of the ``step_measured`` entry: :func:`nftsm.sensing.estimation.estimation_update`
+    on the raw measurement with the observer kind's update (inlined), then the controller's step on the
+    estimate, as :meth:`Controller.step_measured <nftsm.Controller.step_measured>`; it returns the
+    estimation's status (0: the sample was taken; otherwise nothing changed and ``command`` is not written)."""
+    from numba import carray, intc
+
+    from nftsm.sensing import estimation as E
+    from nftsm.sensing.sensors import RAW_FIELDS
+
+    total, work_length = layout.total, layout.work_length
+    rows = total // 2
+    queue_start = layout.queue_start
+    queue_end = queue_start + layout.queue_rows
+    start = layout.estimation_start
+    raw_size = len(RAW_FIELDS)
+    update = layout.estimation.observer.update
+    estimation_update = E.estimation_update
+    S_X, S_Y, S_THETA, S_V, S_W = E.S_X, E.S_Y, E.S_THETA, E.S_V, E.S_W
+    BLOCK = layout.estimation.block.copy()  # a constant of the module, as PARAMS
+
+    def step_measured(memory, t, raw, command):
+        whole = carray(memory, (total,))
+        estimation = whole[start:]
+        status = estimation_update(update, t, carray(raw, (raw_size,)), BLOCK, estimation)
+        if status != 0:
+            return intc(status)
+        work = whole[:work_length]
+        queue = carray(memory, (rows, 2))[queue_start:queue_end]
+        out1, out2, _ = step_function(kinds, t, estimation[S_X], estimation[S_Y], estimation[S_THETA], estimation[S_V],
+                                      estimation[S_W], PARAMS, work, queue, code)
+        out = carray(command, (2,))
+        out[0] = out1
+        out[1] = out2
+        return intc(0)
+
+    return step_measured
 
 
 _VOID_WRAPPERS = {

@@ -16,7 +16,7 @@ import subprocess
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from nftsm.embedded.compile import ENTRIES, PRECISIONS, SIZE, CompiledController, compile_controller
+from nftsm.embedded.compile import PRECISIONS, SIZE, CompiledController, compile_controller
 from nftsm.embedded.targets import Target, emit_object, get_target, retarget
 from nftsm.errors import ScenarioError
 from nftsm.scenario.schema import Scenario
@@ -109,12 +109,65 @@ void nftsm_controller_step(nftsm_controller *c, {real} t, const {real} pose[3],
 
 /* Nonzero when the last step met the law's singularity (nftsm.errors.SingularControl in Python). */
 int nftsm_controller_singular(const nftsm_controller *c);
-
+{sensed_text(compiled, scenario)}
 #ifdef __cplusplus
 }}
 #endif
 
 #endif /* NFTSM_CONTROLLER_H */
+"""
+
+
+RAW_COMMENTS = {
+    "ticks_1": "encoder count of the wheel of tau1 (a whole number, as a double)",
+    "ticks_2": "encoder count of the wheel of tau2",
+    "gyro": "the yaw rate the gyro reads (rad/s)",
+    "x": "an external pose fix: x (m)",
+    "y": "y (m)",
+    "theta": "theta (rad, any multiple of 2 pi: unwrapped near the estimate)",
+    "pose_stamp": "the time the fix describes (s, on the clock of t)",
+}
+"""What each entry of the raw measurement is, for the header (:data:`nftsm.sensing.sensors.RAW_FIELDS`)."""
+
+
+STATUS_TEXT = {
+    0: "the sample was taken",
+    1: "a reading's time (t, or pose_stamp without encoders) not later than the previous reading's",
+    2: "t is not finite",
+    3: "a fix with a pose_stamp that is not finite",
+}
+"""What each status of ``nftsm_controller_step_measured`` means (:data:`nftsm.sensing.estimation.STATUS_NAMES`)."""
+
+
+def sensed_text(compiled: CompiledController, scenario: Scenario) -> str:
+    """The header's part for the raw measurement: ``NFTSM_SENSED``, and for a sensed scenario the raw
+    layout, the statuses and ``nftsm_controller_step_measured``."""
+    if not compiled.sensed:
+        return "\n#define NFTSM_SENSED 0   /* sensor.kind = 'ideal': step takes the pose and speeds */\n"
+    from nftsm.sensing.estimation import STATUS_NAMES
+    from nftsm.sensing.sensors import RAW_FIELDS, SENSORS
+
+    read = sorted({index for name in scenario.sensor.kinds for index in SENSORS.get(name).writes})
+    width = max(len(name) for name in RAW_FIELDS) + len("#define NFTSM_RAW_ ") + 3
+    layout = "\n".join(f"{f'#define NFTSM_RAW_{name.upper()} {i}':<{width}} /* {RAW_COMMENTS.get(name, name)} */"
+                       for i, name in enumerate(RAW_FIELDS))
+    statuses = "\n".join(f"#define NFTSM_STATUS_{STATUS_NAMES[code]} {code}   /* {STATUS_TEXT[code]} */" for code in sorted(STATUS_NAMES))
+    return f"""
+/* The raw measurement of a sensed scenario: sensor.kind = {list(scenario.sensor.kinds)!r},
+ * observer.kind = {scenario.observer.kind!r}. NFTSM_RAW_SIZE doubles, NAN (<math.h>) where nothing
+ * was read this sample. This scenario reads {', '.join(RAW_FIELDS[i] for i in read)}; the other entries are ignored. */
+#define NFTSM_SENSED 1
+#define NFTSM_RAW_SIZE {len(RAW_FIELDS)}
+{layout}
+#define NFTSM_ESTIMATION_VALUES {compiled.estimation_values}   /* doubles of the estimation's state, at the end of the memory */
+
+/* One sample at time t (s) from the raw measurement: the estimation (odometry from the ticks, the
+ * observer, the gyro, latency-corrected fixes) and then step on its pose and speeds - what
+ * nftsm.Controller.step_measured returns. Returns 0 (NFTSM_STATUS_OK) when the sample was taken;
+ * otherwise a status below, with the controller unchanged and command not written. */
+int nftsm_controller_step_measured(nftsm_controller *c, double t, const double raw[NFTSM_RAW_SIZE],
+                                   double command[2]);
+{statuses}
 """
 
 
@@ -129,7 +182,7 @@ LLVM triple {target.triple}, cpu {target.cpu}, features "{target.features}".
 Files
   {HEADER}   the C99 header (usable from C++)
   {OBJECT}   the controller ({object_bytes} bytes of ELF object), defining only
-                        {', '.join(sorted((*ENTRIES, SIZE)))}
+                        {', '.join(sorted((*compiled.entries, SIZE)))}
 
 Build
   {target.gcc} {flags + ' ' if flags else ''}-O2 -c your_loop.c

@@ -12,11 +12,13 @@ from __future__ import annotations
 import re
 from dataclasses import dataclass
 
-from nftsm.embedded.compile import ENTRIES, SIZE
+from nftsm.embedded.compile import ENTRIES, SIZE, STEP_MEASURED
 from nftsm.errors import ScenarioError
 
 PUBLIC = (*ENTRIES, SIZE)
-"""The symbols an exported object defines."""
+"""The symbols an exported object defines; a sensed scenario's defines :data:`PUBLIC_SENSED`."""
+PUBLIC_SENSED = (*PUBLIC, STEP_MEASURED)
+"""The symbols the object of a sensed scenario defines (``nftsm_controller_step_measured`` too)."""
 
 
 @dataclass(frozen=True)
@@ -84,6 +86,7 @@ def get_target(name: str) -> Target:
 
 
 _HOST_ATTRIBUTES = re.compile(r'\s*"target-(?:cpu|features)"="[^"]*"')
+_FROZEN_ARRAY = re.compile(r'^(@"?\.const\.array\.data[^ ]* = internal) constant ', re.MULTILINE)
 
 
 def _initialize():
@@ -106,13 +109,17 @@ def retarget(ir: str, target: Target, size_bytes: int) -> str:
     _initialize()
     machine = _machine(target)
     text = _HOST_ATTRIBUTES.sub("", ir)
+    # the arrays numba froze into each entry (the parameters, the estimation's block) are read only and
+    # never compared by address: unnamed_addr lets the constant merge make the entries' copies one, so
+    # that LLVM sees one constant at every call of a function the entries share, and folds it in
+    text = _FROZEN_ARRAY.sub(r"\1 unnamed_addr constant ", text)
     text = re.sub(r'^target (?:triple|datalayout) = "[^"]*"\n', "", text, flags=re.MULTILINE)
     size_type = f"i{target.pointer_bits}"
     text += f"\ndefine {size_type} @nftsm_controller_size() {{\n  ret {size_type} {size_bytes}\n}}\n"
     module = llvm.parse_assembly(text)
     hidden = 0
     for function in module.functions:  # everything but the entries: internal, under a short local name
-        if not function.is_declaration and function.name not in PUBLIC:
+        if not function.is_declaration and function.name not in PUBLIC_SENSED:
             function.linkage = "internal"
             function.name = f"nftsm_internal_{hidden}"
             hidden += 1
@@ -121,6 +128,9 @@ def retarget(ir: str, target: Target, size_bytes: int) -> str:
     module.verify()
     tuning = llvm.create_pipeline_tuning_options(speed_level=2)
     builder = llvm.create_pass_builder(machine, tuning)
+    merge = llvm.create_new_module_pass_manager()  # each entry's copy of the parameters made one constant
+    merge.add_constant_merge_pass()
+    merge.run(module, builder)
     passes = builder.getModulePassManager()
     passes.add_global_dead_code_eliminate_pass()
     passes.add_strip_dead_prototype_pass()

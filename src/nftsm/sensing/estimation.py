@@ -137,6 +137,9 @@ STATUS_MESSAGES = {
     STATUS_STAMP_NOT_FINITE: "pose_stamp must be finite where a fix is given; got pose_stamp={stamp!r}",
 }
 """What a nonzero status of :func:`estimation_update` means (the state is then unchanged)."""
+STATUS_NAMES = {STATUS_OK: "OK", STATUS_TIME_NOT_INCREASING: "TIME_NOT_INCREASING", STATUS_TIME_NOT_FINITE: "TIME_NOT_FINITE",
+                STATUS_STAMP_NOT_FINITE: "STAMP_NOT_FINITE"}
+"""The statuses' names (the C header's ``NFTSM_STATUS_<NAME>``)."""
 
 
 @compiled

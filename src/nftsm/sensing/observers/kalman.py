@@ -168,6 +168,16 @@ def kalman_reset(block, state):
 
 
 @compiled
+def factorial(n):
+    """``n!`` as a float, by products of whole numbers (exact up to ``n = 18``; libm has no factorial,
+    and numba's ``math.gamma`` is a function of its own runtime, which a C export cannot link)."""
+    total = 1.0
+    for k in range(2, n + 1):
+        total *= k
+    return total
+
+
+@compiled
 def linear_predict(block, state, base, m, bu, dt):
     """Exact prediction of one linear channel over ``dt``: ``x = F x + G b0 u``, ``P = F P F' + Q``."""
     x = base + 1
@@ -202,7 +212,7 @@ def linear_predict(block, state, base, m, bu, dt):
         a = m - 1 - i
         for j in range(m):
             b = m - 1 - j
-            state[p + i * m + j] += q * dt ** (a + b + 1) / (math.gamma(a + 1.0) * math.gamma(b + 1.0) * (a + b + 1))
+            state[p + i * m + j] += q * dt ** (a + b + 1) / (factorial(a) * factorial(b) * (a + b + 1))
 
 
 @compiled
