@@ -193,7 +193,7 @@ The object needs these symbols from the C library, libm or the compiler's runtim
 
 Memory: one controller is NFTSM_CONTROLLER_SIZE = {compiled.struct_bytes} bytes of the caller's memory
 (8-byte aligned); the scenario's parameters are read-only data in the object.
-Call nftsm_controller_init once, then nftsm_controller_step every {scenario.simulation.sample_time!r} s.
+Call nftsm_controller_init once, then {'nftsm_controller_step_measured (raw measurements) or ' if compiled.sensed else ''}nftsm_controller_step every {scenario.simulation.sample_time!r} s.
 See docs/embedded.md of nftsm.
 """
 
