@@ -5,7 +5,9 @@ Controller.step_measured), exports the scenario for the host, links the object i
 library, and replays the recorded raw measurements through it with ctypes: every command must
 equal Controller.step_measured's bit for bit (== on the float64 bits), with status 0 at every
 sample. The estimation is one compiled function (nftsm.sensing.estimation.estimation_update) that
-both run; these tests check that the C object computes it as the Python path does.
+both run; these tests check that the C object computes it as the Python path does. The AArch64
+object runs the same replay under qemu-aarch64 (tests/embedded/replay_measured.c); Cortex-M objects
+are linked with newlib. A test whose toolchain is absent is skipped, naming the Debian package.
 """
 
 import ctypes
@@ -13,6 +15,7 @@ import math
 import re
 import shutil
 import subprocess
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -20,16 +23,18 @@ import pytest
 from nftsm import Controller, ScenarioError
 from nftsm.embedded.compile import STEP_MEASURED, compile_controller
 from nftsm.embedded.export import export_controller
-from nftsm.embedded.targets import PUBLIC, PUBLIC_SENSED
+from nftsm.embedded.targets import PUBLIC, PUBLIC_SENSED, TARGETS
 from nftsm.scenario.schema import load_scenario
 from nftsm.sensing.estimation import S_THETA, S_V, S_W, S_X, S_Y, STATUS_TIME_NOT_INCREASING
 from nftsm.sensing.sensors import RAW_FIELDS, TICKS_1
 from nftsm.simulation.loop import SampledLoop
 from nftsm.simulation.sensed import SensedPlant
 
+HERE = Path(__file__).resolve().parent
 SAMPLES = 3000  # 3 s at 1 kHz
 SAMPLED = {"simulation.control": "sampled", "simulation.duration": SAMPLES / 1000.0}
 LIBM = {"atan2", "cos", "exp", "fma", "fmod", "pow", "sin", "sincos", "sqrt", "trunc", "memcpy", "memset"}
+AEABI = re.compile(r"__aeabi_(d(add|sub|mul|div|cmp(eq|ge|gt|lt|le|un))|d2lz|l2d|d2iz|i2d|memcpy8|memclr8|memcpy|memclr)$")
 ALL = ["encoders", "gyro", "external_pose"]
 CASES = {
     "encoders-none": {"sensor.kind": "encoders"},
@@ -176,3 +181,46 @@ def test_a_sensed_scenario_is_refused_in_single_precision(tmp_path):
                                             r"scenario \(odometry, observer\) is exported in double precision only"):
         export_controller(scenario, "host", tmp_path, precision="single")
     assert not (tmp_path / "nftsm_controller.o").exists()
+
+
+def _replay_measured(folder, records, build, run):
+    """Commands and statuses of tests/embedded/replay_measured.c built with ``build`` and run with ``run``."""
+    (folder / "in.bin").write_bytes(np.ascontiguousarray(records, dtype=np.float64).tobytes())
+    subprocess.run([*build, "-O2", f"-I{folder}", str(HERE / "embedded" / "replay_measured.c"), str(folder / "nftsm_controller.o"),
+                    "-lm", "-o", str(folder / "replay_measured")], check=True, capture_output=True, text=True)
+    subprocess.run([*run, str(folder / "replay_measured"), str(folder / "in.bin"), str(folder / "out.bin")], check=True,
+                   capture_output=True, text=True, timeout=600)
+    raw = (folder / "out.bin").read_bytes()
+    size = records.shape[0] * 2 * 8
+    return np.frombuffer(raw[:size], dtype=np.float64).reshape(-1, 2), np.frombuffer(raw[size:], dtype=np.intc)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("case", ["encoders-levant", "encoders-gyro-external_pose-unicycle"])
+def test_step_measured_of_the_aarch64_object_under_qemu_is_bit_for_bit(tmp_path, case):
+    for tool, package in (("aarch64-linux-gnu-gcc", "gcc-aarch64-linux-gnu"), ("qemu-aarch64", "qemu-user")):
+        if shutil.which(tool) is None:
+            pytest.skip(f"{tool} not found: install Debian's {package} (.ci/run does)")
+    scenario = load_scenario("paper-sine", {**SAMPLED, **CASES[case]})
+    records, expected = _sensed_loop(scenario)
+    export_controller(scenario, "aarch64", tmp_path)
+    commands, statuses = _replay_measured(tmp_path, records, ["aarch64-linux-gnu-gcc", "-static"], ["qemu-aarch64"])
+    assert np.all(statuses == 0)
+    assert np.array_equal(commands.view(np.int64), expected.view(np.int64))  # glibc's libm on both: 0 ulp
+
+
+@pytest.mark.parametrize("target", ["cortex-m4", "cortex-m7"])
+def test_a_sensed_cortex_m_object_links_with_newlib(tmp_path, target):
+    if shutil.which("arm-none-eabi-gcc") is None:
+        pytest.skip("arm-none-eabi-gcc not found: install Debian's gcc-arm-none-eabi (.ci/run does)")
+    libm = subprocess.run(["arm-none-eabi-gcc", "-print-file-name=libm.a"], capture_output=True, text=True).stdout.strip()
+    if not Path(libm).is_absolute():
+        pytest.skip("newlib's libm not found: install Debian's libnewlib-arm-none-eabi")
+    scenario = load_scenario("paper-sine", {"simulation.control": "sampled", **CASES["encoders-gyro-external_pose-unicycle"]})
+    exported = export_controller(scenario, target, tmp_path)
+    built = subprocess.run(["arm-none-eabi-gcc", *TARGETS[target].cflags, "-O2", f"-I{tmp_path}", str(HERE / "embedded" / "cortex_image.c"),
+                            str(exported.object), "--specs=nosys.specs", "-lm", "-o", str(tmp_path / "image.elf")],
+                           capture_output=True, text=True)
+    assert built.returncode == 0, built.stderr  # step_measured's references resolved too: the whole object is linked
+    undefined = set(exported.undefined)
+    assert all(name in LIBM or AEABI.match(name) for name in undefined), undefined
