@@ -389,7 +389,10 @@ def settle_time(p: int, q: int, g: int, h: int, alpha: float, beta: float, e0: f
 @click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE", help="Override a scenario field by dotted key; repeatable.")
 @click.option("--out", "out", type=click.Path(file_okay=False, path_type=Path), required=True, help="Output folder.")
 def export_controller(scenario: str, target: str, precision: str, output: str, overrides: tuple[str, ...], out: Path) -> None:
-    """Write SCENARIO's controller as a C header, an object file for TARGET and a README (docs/embedded.md)."""
+    """Write SCENARIO's controller as a C header, an object file for TARGET and a README (docs/embedded.md).
+
+    A sensed SCENARIO (sensor.kind naming encoders, gyro, external_pose) exports its estimation too:
+    nftsm_controller_step_measured takes the raw measurement."""
     from nftsm.embedded.export import export_controller as export
     from nftsm.scenario.schema import load_scenario
 

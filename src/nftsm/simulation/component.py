@@ -251,7 +251,9 @@ class Controller:
 
         The estimation (:mod:`nftsm.sensing.estimation`: odometry from the encoder ticks, the
         ``[observer]``, the gyro, the external pose) turns ``raw`` into the pose and speeds,
-        kept in :attr:`estimate`, and :meth:`step` runs on them.
+        kept in :attr:`estimate`, and :meth:`step` runs on them. The estimation is the compiled
+        :func:`~nftsm.sensing.estimation.estimation_update`, the function that
+        ``nftsm export-controller`` compiles into ``nftsm_controller_step_measured``.
 
         Parameters
         ----------
@@ -269,7 +271,9 @@ class Controller:
         Raises
         ------
         ScenarioError
-            The scenario is not sensed, or ``raw`` is not 7 numbers.
+            The scenario is not sensed, ``raw`` is not 7 numbers, or the estimation refuses the
+            reading (:data:`nftsm.sensing.estimation.STATUS_MESSAGES`: a time not later than the
+            previous reading's, or not finite), changing nothing.
         """
         return self._measured(self.step, t, raw)
 
