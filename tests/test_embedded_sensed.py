@@ -224,3 +224,20 @@ def test_a_sensed_cortex_m_object_links_with_newlib(tmp_path, target):
     assert built.returncode == 0, built.stderr  # step_measured's references resolved too: the whole object is linked
     undefined = set(exported.undefined)
     assert all(name in LIBM or AEABI.match(name) for name in undefined), undefined
+
+
+def test_the_docs_show_the_header_the_documented_command_writes(tmp_path):
+    """docs/embedded.md's excerpt of a sensed header is what its export-controller command writes."""
+    from click.testing import CliRunner
+
+    from nftsm.cli.main import main
+
+    page = (HERE.parent / "docs" / "embedded.md").read_text()
+    section = page[page.index("## Raw measurements: a sensed scenario"):]
+    command = re.search(r"```bash\n(nftsm export-controller [^\n]+)\n```", section).group(1)
+    excerpt = re.search(r"```\n(#define NFTSM_SENSED 1\n.*?)```", section, re.S).group(1)
+    arguments = command.split()[1:]
+    arguments[arguments.index("--out") + 1] = str(tmp_path)
+    done = CliRunner().invoke(main, arguments)
+    assert done.exit_code == 0, done.output
+    assert excerpt in (tmp_path / "nftsm_controller.h").read_text()

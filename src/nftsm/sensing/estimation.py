@@ -432,12 +432,28 @@ def estimation_update_at(addresses, t, raw, block, state):
 
 
 def history_capacity(kinds, sensor_tables, sample_time: float) -> int:
-    """Samples of odometry the history ring keeps: the longest period plus latency of the kinds that
-    give fixes, in samples, plus two (a kind without a ``latency`` setting counts none); 1 without fixes.
+    """Samples of odometry the history ring keeps for latency-corrected fixes.
 
     A fix of stamp ``t_j`` arrives at the first sample at or after ``t_j + latency`` and is applied
     against the odometry at ``t_j``; until the next fix, one period later, the samples since
-    ``t_j`` are kept."""
+    ``t_j`` are kept: ``ceil(latency / sample_time) + period / sample_time + 1`` of them, one more
+    kept spare.
+
+    Parameters
+    ----------
+    kinds : tuple of str
+        The sensor kinds of the run.
+    sensor_tables : callable
+        ``sensor_tables(name)``: the settings of sensor kind ``name``.
+    sample_time : float
+        The control period (s).
+
+    Returns
+    -------
+    int
+        The largest count over the kinds that write a pose fix (a kind without a ``latency``
+        setting counts none), or 1 when none does.
+    """
     capacity = 1
     for name in kinds:
         sensor = SENSORS.get(name)
