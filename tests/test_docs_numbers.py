@@ -528,6 +528,18 @@ def test_embedded_object_sizes(precision):
         assert sizes == pytest.approx(now, rel=0.2), f"{target}: {sizes} documented, {now} now; {stale}"
 
 
+@pytest.mark.slow
+@pytest.mark.parametrize("precision", ["double", "single"])
+def test_embedded_symbols(precision):
+    """The generated tables of the symbols each exported object needs are what the export needs now
+    (the symbol names do not depend on the exporting machine's CPU)."""
+    from nftsm.cli.docgen import SLOW_SECTIONS, section
+
+    name = f"symbols: {precision}"
+    assert section(page("embedded.md"), name) == SLOW_SECTIONS["docs/embedded.md"][name](), \
+        "run: python -m nftsm.cli.docgen docs --embedded (docs/embedded.md's symbol tables are stale)"
+
+
 def test_elf_section_sizes_reads_an_object(tmp_path):
     from nftsm.cli.docgen import elf_section_sizes
 

@@ -171,8 +171,8 @@ def elf_section_sizes(path: str | Path) -> dict[str, int]:
 EMBEDDED_TARGETS = {"host": "host x86-64", "aarch64": "aarch64", "cortex-m4": "cortex-m4 (hard)", "cortex-m7": "cortex-m7 (hard)"}
 
 
-def embedded_object_sizes(precision: str) -> str:
-    """docs/embedded.md's table of the object files' sizes: paper-sine's controller exported for each target."""
+def _embedded_exports(precision: str, row) -> list[str]:
+    """``row(label, exported)`` for paper-sine's controller exported for each target of :data:`EMBEDDED_TARGETS`."""
     import tempfile
 
     from nftsm.embedded.compile import compile_controller
@@ -181,14 +181,31 @@ def embedded_object_sizes(precision: str) -> str:
 
     scenario = load_scenario("paper-sine", {"simulation.control": "sampled"})
     compiled = compile_controller(scenario, precision=precision)
-    title = "target" if precision == "double" else f"target ({precision})"
-    lines = [f"| {title} | object file | `.text` | `.rodata` |", "| --- | --- | --- | --- |"]
     with tempfile.TemporaryDirectory(prefix="nftsm-docgen-") as folder:
-        for target, label in EMBEDDED_TARGETS.items():
-            exported = export_controller(scenario, target, Path(folder) / target, precision=precision, compiled=compiled)
-            sizes = elf_section_sizes(exported.object)
-            lines.append(f"| {label} | {exported.object_bytes:,} B | {sizes['.text']:,} B | {sizes['.rodata']:,} B |")
-    return "\n".join(lines) + "\n"
+        return [row(label, export_controller(scenario, target, Path(folder) / target, precision=precision, compiled=compiled))
+                for target, label in EMBEDDED_TARGETS.items()]
+
+
+def embedded_object_sizes(precision: str) -> str:
+    """docs/embedded.md's table of the object files' sizes: paper-sine's controller exported for each target."""
+    title = "target" if precision == "double" else f"target ({precision})"
+
+    def row(label, exported):
+        sizes = elf_section_sizes(exported.object)
+        return f"| {label} | {exported.object_bytes:,} B | {sizes['.text']:,} B | {sizes['.rodata']:,} B |"
+
+    lines = [f"| {title} | object file | `.text` | `.rodata` |", "| --- | --- | --- | --- |"]
+    return "\n".join(lines + _embedded_exports(precision, row)) + "\n"
+
+
+def embedded_symbols(precision: str) -> str:
+    """docs/embedded.md's table of the symbols each target's object needs (paper-sine's controller)."""
+
+    def row(label, exported):
+        return f"| {label} | {' '.join(f'`{name}`' for name in sorted(exported.undefined))} |"
+
+    lines = ["| target | symbols the object needs |", "| --- | --- |"]
+    return "\n".join(lines + _embedded_exports(precision, row)) + "\n"
 
 
 #: Generated sections of hand-written pages: page (from the repository's root) -> section name -> maker.
@@ -210,7 +227,9 @@ def league_claims(folder: str | Path = "docs") -> str:
 SECTIONS = {"README.md": {"scenario-summary": readme_scenario_summary}, "docs/claims.md": {"league": league_claims}}
 #: The same, slow to make (they compile the embedded controller): ``python -m nftsm.cli.docgen docs --embedded``.
 SLOW_SECTIONS = {"docs/embedded.md": {"object sizes: double": lambda: embedded_object_sizes("double"),
-                                      "object sizes: single": lambda: embedded_object_sizes("single")}}
+                                      "object sizes: single": lambda: embedded_object_sizes("single"),
+                                      "symbols: double": lambda: embedded_symbols("double"),
+                                      "symbols: single": lambda: embedded_symbols("single")}}
 README_SECTIONS = SECTIONS["README.md"]
 
 
