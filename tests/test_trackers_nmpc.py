@@ -267,3 +267,16 @@ def test_a_league_with_an_nmpc_entrant_stops_before_any_run_without_casadi(monke
     with pytest.raises(LeagueError, match=r"entrant 'nmpc\+pid' \(kinematic.kind='nmpc'\): .*pip install \"nftsm\[mpc\]\""):
         run_league("quick-league", tmp_path / "out", progress=False)
     assert not (tmp_path / "out").exists() and not (tmp_path / "out.partial").exists()
+
+
+def test_a_planned_controller_refuses_bad_arguments_by_name_and_passes_the_planners_own_errors(nmpc):
+    """Arguments that are not numbers are the Controller's message; a NaN pose reaches the NMPC, whose
+    own message names the state."""
+    from nftsm import Controller
+    from nftsm.errors import ScenarioError
+
+    controller = Controller.from_scenario("paper-sine", overrides=PLANNED)
+    with pytest.raises(ScenarioError, match=r"Controller.step: pose must be 3 numbers"):
+        controller.step(0.0, ("a", 0.0, 0.0), (0.0, 0.0))
+    with pytest.raises(ValueError, match=r"state must be 5 finite values"):
+        controller.step(0.0, (math.nan, 0.0, 0.0), (0.0, 0.0))

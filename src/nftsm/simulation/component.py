@@ -131,6 +131,13 @@ class Controller:
         speeds ``(v_c, w_c)`` under ``controller.kind = "kinematic_only"``). ``"velocity"``:
         the kinematic law's ``(v_c, w_c)`` of eq (7) for this sample (m/s, rad/s), for a
         robot with its own speed loop; the controller's state still advances as in torque mode.
+
+    Attributes
+    ----------
+    planner : nftsm.control.tracking.Planner or None
+        The planner of a tracker that plans in Python at its own rate (``kinematic.kind =
+        "nmpc"``): :meth:`step` and :meth:`sample` call it every ``period`` and write its plan
+        into the tracker's block; its ``timing()`` gives the solve times. None otherwise.
     """
 
     def __init__(self, scenario: Scenario, output: str = "torque"):
@@ -337,8 +344,15 @@ class Controller:
             # numpy scalars cost numba's dispatcher more to type than floats: unpack arrays as floats
             x, y, theta = pose.tolist() if type(pose) is np.ndarray else pose
             v, w = speeds.tolist() if type(speeds) is np.ndarray else speeds
-            if self.planner is not None:
-                self._plan(t, x, y, theta, v, w)
+        except (TypeError, ValueError):
+            raise self._bad_input(t, pose, speeds) from None
+        if self.planner is not None:
+            try:
+                numbers = [float(value) for value in (t, x, y, theta, v, w)]
+            except (TypeError, ValueError):
+                raise self._bad_input(t, pose, speeds) from None
+            self._plan(*numbers)  # outside the argument checks: a planner's own errors are its own
+        try:
             if self._noisy:
                 out1, out2, event = self._with_own_noise(entry, t, x, y, theta, v, w)
             else:
@@ -354,7 +368,7 @@ class Controller:
         k = self.samples_taken
         if k % self._plan_every or k == self._planned_at:
             return
-        self._params[self._plan_block] = self.planner.plan(float(t), np.array((x, y, theta)), np.array((v, w)))
+        self._params[self._plan_block] = self.planner.plan(t, np.array((x, y, theta)), np.array((v, w)))
         self._planned_at = k
 
     def _with_own_noise(self, entry, t, x, y, theta, v, w):
