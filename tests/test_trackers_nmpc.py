@@ -126,9 +126,9 @@ def test_bad_weights_bounds_and_samples_are_refused_by_name(nmpc):
     assert math.isnan(controller.timing()["median"])
 
 
-def test_without_casadi_building_a_controller_names_the_extra(monkeypatch):
-    from nftsm.control.trackers import nmpc as module
-
+@pytest.fixture
+def without_casadi(monkeypatch):
+    """``import casadi`` fails, as on a machine without the ``mpc`` extra."""
     real_import = builtins.__import__
 
     def no_casadi(name, *args, **kwargs):
@@ -137,6 +137,11 @@ def test_without_casadi_building_a_controller_names_the_extra(monkeypatch):
         return real_import(name, *args, **kwargs)
 
     monkeypatch.setattr(builtins, "__import__", no_casadi)
+
+
+def test_without_casadi_building_a_controller_names_the_extra(without_casadi):
+    from nftsm.control.trackers import nmpc as module
+
     with pytest.raises(ImportError, match=r'pip install "nftsm\[mpc\]"'):
         module.UnicycleNmpc()
 
@@ -252,18 +257,10 @@ def test_the_step_cost_of_a_planned_entrant_times_its_plans(nmpc):
     assert cost.mean_us > cost.median_us
 
 
-def test_a_league_with_an_nmpc_entrant_stops_before_any_run_without_casadi(monkeypatch, tmp_path):
+def test_a_league_with_an_nmpc_entrant_stops_before_any_run_without_casadi(without_casadi, tmp_path):
     from nftsm.errors import LeagueError
     from nftsm.studies.league.runner import run_league
 
-    real_import = builtins.__import__
-
-    def no_casadi(name, *args, **kwargs):
-        if name == "casadi":
-            raise ImportError("No module named 'casadi'")
-        return real_import(name, *args, **kwargs)
-
-    monkeypatch.setattr(builtins, "__import__", no_casadi)
     with pytest.raises(LeagueError, match=r"entrant 'nmpc\+pid' \(kinematic.kind='nmpc'\): .*pip install \"nftsm\[mpc\]\""):
         run_league("quick-league", tmp_path / "out", progress=False)
     assert not (tmp_path / "out").exists() and not (tmp_path / "out.partial").exists()

@@ -123,6 +123,24 @@ class SettingsModel(BaseModel):
             raise ScenarioError(format_validation_error(error, title, type(self))) from None
 
 
+class SpecModel(BaseModel):
+    """Base of the tables of a study's spec file (sweeps, leagues): frozen; an unknown field is refused
+    with the fields allowed in its table; ``true``/``false`` refused for numeric fields
+    (:func:`refuse_booleans`)."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+    @model_validator(mode="before")
+    @classmethod
+    def _known_fields(cls, data: Any) -> Any:
+        if isinstance(data, dict):
+            unknown = [key for key in data if key not in cls.model_fields]
+            if unknown:
+                allowed = ", ".join(cls.model_fields)
+                raise ValueError(f"unknown field {', '.join(map(repr, unknown))}; allowed fields here: {allowed}")
+        return refuse_booleans(cls, data)
+
+
 def validation_problems(error: ValidationError, root: type[BaseModel] | None = None) -> list[tuple[str, str]]:
     """``(dotted location, message)`` for every bad field of a pydantic error.
 

@@ -481,6 +481,7 @@ from pydantic import Field, field_validator, model_validator  # noqa: E402
 
 from nftsm.control.settings import LawSettings, finite_non_negative, finite_positive  # noqa: E402
 from nftsm.control.tracking import Planning, compiled_taking_functions, register_tracker  # noqa: E402
+from nftsm.validation import finite_values, integer_in  # noqa: E402
 
 PLAN_FIELDS = ("t0", "v0", "w0", "a", "alpha")
 """The tracker's block: the plan's start time and speeds and its accelerations over its first interval."""
@@ -493,7 +494,7 @@ class NmpcSettings(LawSettings):
     """The table ``[kinematic.nmpc]``: the horizon, the rate of the plans, the cost weights
     (:class:`NmpcWeights`), the bounds (:class:`NmpcBounds`) and the solver."""
 
-    horizon: int = Field(20, ge=1, description="Intervals N of the horizon, >= 1.")
+    horizon: int = Field(20, description="Intervals N of the horizon, >= 1.")
     period: float = Field(0.05, description="Interval length h (s), > 0, and the time between plans (20 Hz by default); "
                                             "a whole number of simulation.sample_time.")
     solver: Literal["sqp", "ipopt"] = Field(DEFAULT_SOLVER, description="CasADi's sqpmethod with qrqp, or IPOPT.")
@@ -525,10 +526,13 @@ class NmpcSettings(LawSettings):
 
     @field_validator("v_min")
     @classmethod
-    def _finite(cls, value: float) -> float:
-        if not math.isfinite(value):
-            raise ValueError(f"v_min must be finite; got {value!r}")
-        return value
+    def _finite(cls, value: float, info) -> float:
+        return finite_values(info.field_name, value)
+
+    @field_validator("horizon")
+    @classmethod
+    def _intervals(cls, value: int, info) -> int:
+        return integer_in(info.field_name, value, 1)
 
     @model_validator(mode="after")
     def _speed_range(self):

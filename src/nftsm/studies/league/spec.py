@@ -60,7 +60,7 @@ from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+from pydantic import Field, ValidationError, field_validator
 
 from nftsm.errors import LeagueError, ScenarioError, TuneError
 from nftsm.scenario.schema import Scenario, list_scenarios, load_scenario
@@ -68,7 +68,7 @@ from nftsm.studies.league.families import FAMILIES, TRAINING, get_family
 from nftsm.studies.sweep.chunks import METRIC_ALIASES, add_derived_metrics, resolve_metric
 from nftsm.studies.sweep.spec import _flatten
 from nftsm.studies.tune import parse_constraint, search_params
-from nftsm.validation import format_validation_error, refuse_booleans
+from nftsm.validation import SpecModel, format_validation_error
 
 LEAGUE_METRICS = ("torque_rate", "league_cost")
 """The metrics the league adds to every run's row (see the module docstring)."""
@@ -108,18 +108,6 @@ def known_metrics() -> list[str]:
     return list(add_league_metrics(dict.fromkeys(METRIC_KEYS, 0.0), 1.0))
 
 
-class _Spec(BaseModel):
-    model_config = ConfigDict(frozen=True, extra="forbid")
-
-    @model_validator(mode="before")
-    @classmethod
-    def _known_fields(cls, data):
-        if isinstance(data, dict):
-            unknown = [key for key in data if key not in cls.model_fields]
-            if unknown:
-                allowed = ", ".join(cls.model_fields)
-                raise ValueError(f"unknown field {', '.join(map(repr, unknown))}; allowed fields here: {allowed}")
-        return refuse_booleans(cls, data)
 
 
 def _at_least(name: str, value: int, low: int) -> int:
@@ -128,7 +116,7 @@ def _at_least(name: str, value: int, low: int) -> int:
     return value
 
 
-class TuningSpec(_Spec):
+class TuningSpec(SpecModel):
     """``[tuning]``: one budget for every entrant."""
 
     trials: int = Field(30, description="Optimiser trials per entrant (the first is the entrant's own gains), >= 1.")
@@ -179,7 +167,7 @@ class TuningSpec(_Spec):
         return value
 
 
-class FamilyJudging(_Spec):
+class FamilyJudging(SpecModel):
     """``[judging.per_family.<family>]``: this family's runs and duration, when not the league's."""
 
     runs: int | None = Field(None, description="Runs of this family, >= 2 (default: [judging] runs).")
@@ -198,7 +186,7 @@ class FamilyJudging(_Spec):
         return value
 
 
-class JudgingSpec(_Spec):
+class JudgingSpec(SpecModel):
     """``[judging]``: how many held-out runs, and the statistics' settings."""
 
     runs: int = Field(20, description="Runs per family, >= 2 (a bootstrap needs two).")
@@ -248,7 +236,7 @@ class JudgingSpec(_Spec):
         return None if own is None else own.duration
 
 
-class EntrantSpec(_Spec):
+class EntrantSpec(SpecModel):
     """``[[entrant]]``: a law (and its settings) entered in the league."""
 
     name: str = Field(description="Unique name (letters, digits, _ . + -).")
@@ -278,7 +266,7 @@ class EntrantSpec(_Spec):
         return [text.strip() for text in self.params if "=" in text]
 
 
-class LeagueSpec(_Spec):
+class LeagueSpec(SpecModel):
     """A validated league file. Build with :func:`parse_league` or :func:`load_league`."""
 
     name: str = Field(description="Short name of the league.")

@@ -64,10 +64,10 @@ from collections.abc import Callable, Sequence
 from typing import Any, Literal
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+from pydantic import Field, ValidationError, field_validator, model_validator
 
 from nftsm.errors import SweepError
-from nftsm.validation import format_validation_error, refuse_booleans
+from nftsm.validation import SpecModel, format_validation_error
 
 MAX_RUNS = 50_000_000
 """Most runs a sweep may have (plans are drawn lazily, so only the runs read cost anything)."""
@@ -93,18 +93,6 @@ KEY_METRICS = (
 _KEY_PATTERN = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*(\.[A-Za-z_][A-Za-z0-9_]*)*$")
 
 
-class _Spec(BaseModel):
-    model_config = ConfigDict(frozen=True, extra="forbid")
-
-    @model_validator(mode="before")
-    @classmethod
-    def _known_fields(cls, data):
-        if isinstance(data, dict):
-            unknown = [key for key in data if key not in cls.model_fields]
-            if unknown:
-                allowed = ", ".join(cls.model_fields)
-                raise ValueError(f"unknown field {', '.join(map(repr, unknown))}; allowed fields here: {allowed}")
-        return refuse_booleans(cls, data)
 
 
 def _finite(name: str, value: float) -> float:
@@ -121,7 +109,7 @@ def _ordered(low: float, high: float) -> None:
         raise ValueError(f"bad range: low must be < high; got low={low!r}, high={high!r}")
 
 
-class RangeSpec(_Spec):
+class RangeSpec(SpecModel):
     """A continuous range ``[low, high)`` of the ``random`` and ``latin_hypercube`` samplers."""
 
     low: float = Field(description="Lower end, finite.")
@@ -142,7 +130,7 @@ class RangeSpec(_Spec):
         return self.low + u * (self.high - self.low)
 
 
-class GridRangeSpec(_Spec):
+class GridRangeSpec(SpecModel):
     """``num`` grid values from ``low`` to ``high`` inclusive (numpy linspace or geomspace)."""
 
     low: float = Field(description="First value.")
@@ -165,7 +153,7 @@ class GridRangeSpec(_Spec):
         return [float(v) for v in space(self.low, self.high, self.num)]
 
 
-class Uniform(_Spec):
+class Uniform(SpecModel):
     """``uniform(low, high)``; with ``relative = true`` a factor on the base value."""
 
     dist: Literal["uniform"] = "uniform"
@@ -183,7 +171,7 @@ class Uniform(_Spec):
         return float(rng.uniform(self.low, self.high))
 
 
-class LogUniform(_Spec):
+class LogUniform(SpecModel):
     """``loguniform(low, high)``: uniform in log space, ``0 < low < high``."""
 
     dist: Literal["loguniform"] = "loguniform"
@@ -204,7 +192,7 @@ class LogUniform(_Spec):
         return float(math.exp(rng.uniform(math.log(self.low), math.log(self.high))))
 
 
-class Normal(_Spec):
+class Normal(SpecModel):
     """``normal(mean, std)``, ``std > 0``; with ``relative = true`` a factor on the base value."""
 
     dist: Literal["normal"] = "normal"
@@ -225,7 +213,7 @@ class Normal(_Spec):
         return float(rng.normal(self.mean, self.std))
 
 
-class Integers(_Spec):
+class Integers(SpecModel):
     """``integers(low, high)``: a uniform integer with ``low <= value < high`` (e.g. seeds)."""
 
     dist: Literal["integers"] = "integers"
@@ -243,7 +231,7 @@ class Integers(_Spec):
         return int(rng.integers(self.low, self.high))
 
 
-class Choice(_Spec):
+class Choice(SpecModel):
     """``choice(values)``: one of the values, equally likely (values may be whole vectors)."""
 
     dist: Literal["choice"] = "choice"
@@ -262,7 +250,7 @@ class Choice(_Spec):
         return self.values[int(rng.integers(len(self.values)))]
 
 
-_DISTRIBUTIONS: dict[str, type[_Spec]] = {
+_DISTRIBUTIONS: dict[str, type[SpecModel]] = {
     "uniform": Uniform,
     "loguniform": LogUniform,
     "normal": Normal,
@@ -409,7 +397,7 @@ def _parse_grid_values(where: str, raw: Any) -> list[Any]:
     return list(raw)
 
 
-class _SamplerSpec(_Spec):
+class _SamplerSpec(SpecModel):
     n: int = Field(description="Number of samples, >= 1.")
 
     @field_validator("n")
@@ -461,7 +449,7 @@ class MonteCarloSpec(_SamplerSpec):
         return _parse_params(raw, _dist_leaf, _parse_distribution)
 
 
-class SummarySpec(_Spec):
+class SummarySpec(SpecModel):
     """``[summary]``: the objective that ranks runs, and the metrics tabulated and plotted."""
 
     objective: str = Field("itae_pose", description="Metric column (or alias itae, iae, ise, settle) ranking the runs.")
@@ -484,7 +472,7 @@ class SummarySpec(_Spec):
         return value
 
 
-class SweepSpec(_Spec):
+class SweepSpec(SpecModel):
     """A validated sweep file. Build with :func:`parse_sweep` or :func:`load_sweep`."""
 
     name: str = Field(description="Short name of the sweep.")
