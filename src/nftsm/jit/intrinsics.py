@@ -145,6 +145,30 @@ def remember_callback(address: int, function) -> None:
     _PYTHON_FUNCTIONS[int(address)] = function
 
 
+_CALLBACKS: dict[tuple, tuple] = {}
+
+
+def c_callbacks(key: tuple, signatures, functions) -> tuple:
+    """``functions`` compiled as C callbacks of ``signatures`` (numba ``cfunc`` objects, cached on
+    disk when a function's module has a file), made once per ``key`` and kept alive here; each
+    address noted with :func:`remember_callback`. Compiled code called from Python takes them as
+    their addresses (:func:`function_at`), so it is compiled once for every kind of a registry
+    (observers, sensors)."""
+    from numba import cfunc
+
+    if key not in _CALLBACKS:
+        made = []
+        for signature, function in zip(signatures, functions, strict=True):
+            try:
+                pointer = cfunc(signature, cache=True, error_model="numpy", _nrt=False)(function)
+            except RuntimeError:  # no file to cache beside (a kind typed into a REPL or a notebook)
+                pointer = cfunc(signature, error_model="numpy", _nrt=False)(function)
+            remember_callback(pointer.address, function)
+            made.append(pointer)
+        _CALLBACKS[key] = tuple(made)
+    return _CALLBACKS[key]
+
+
 def function_at(signature):
     """A function ``at(address)`` giving the compiled function of ``signature`` whose C callback
     is at ``address`` (an int64), as a first-class function.

@@ -568,6 +568,12 @@ class Estimation:
         """The last estimate's ``(v, w)``."""
         return float(self.state[S_V]), float(self.state[S_W])
 
+    def refusal(self, status: int, t: float, raw) -> ScenarioError:
+        """The error of a reading at ``t`` that :func:`estimation_update` refused with ``status`` (the state unchanged)."""
+        previous = float(self.state[S_OBSERVER_TIME])
+        message = STATUS_MESSAGES[status].format(t=t, previous=previous, stamp=float(raw[POSE_STAMP]))
+        return ScenarioError(f"Estimation.update: {message}")
+
     def update(self, t: float, raw) -> tuple[np.ndarray, np.ndarray]:
         """The pose and speeds at sample time ``t`` from the raw measurement ``raw``.
 
@@ -589,7 +595,5 @@ class Estimation:
         t = float(t)
         status = estimation_update_at(self._addresses, t, values, self.block, self.state)
         if status != STATUS_OK:
-            previous = float(self.state[S_OBSERVER_TIME])
-            message = STATUS_MESSAGES[status].format(t=t, previous=previous, stamp=float(values[POSE_STAMP]))
-            raise ScenarioError(f"Estimation.update: {message}")
+            raise self.refusal(status, t, values)
         return self.state[S_X:S_THETA + 1].copy(), self.state[S_V:S_W + 1].copy()

@@ -153,6 +153,7 @@ class Controller:
         self._dim = L.plant_dim(int(self._params[L.P_PLANT_KIND]))
         self._initial = initial_state(scenario, self._params)[self._dim:].copy()
         state, _, signals, length = work_layout(self._initial.shape[0])
+        self._state_span = state
         self._work = np.zeros(length)
         self._state_view = self._work[state]
         self._queue = np.zeros((scenario.simulation.delay_samples + 1, 2))
@@ -363,6 +364,14 @@ class Controller:
             self._singular(t)
         return np.array((out1, out2))
 
+    def plan(self, t: float, pose, speeds) -> None:
+        """Let a planned tracker's planner plan on ``pose`` and ``speeds`` if this sample is one of its
+        (every ``period``) and it has not planned at it yet, as :meth:`step` does before the law;
+        nothing without a planner. For a loop that takes the law's sample elsewhere
+        (:mod:`nftsm.kernel.sensed_loop`)."""
+        if self.planner is not None:
+            self._plan(float(t), *(float(value) for value in pose), *(float(value) for value in speeds))
+
     def _plan(self, t, x, y, theta, v, w) -> None:
         """A planned tracker's new plan into its block, at every ``period``-th sample (once per sample)."""
         k = self.samples_taken
@@ -399,6 +408,13 @@ class Controller:
         names = state_names(self.scenario)[self._dim:]
         controller = self.scenario.controller
         raise SingularControl(controller.law.singularity_message(controller.settings), float(t), self.state, names)
+
+
+def plant_diverged(state: np.ndarray, t: float, bound: float, names) -> SimulationDiverged:
+    """The error of a plant state that went bad in a step ending at ``t``: NaN/Inf, or beyond ``bound``."""
+    reason = "state is not finite (NaN or Inf)" if not np.all(np.isfinite(state)) else (
+        f"a state component exceeds simulation.state_bound={bound:g}")
+    return SimulationDiverged(reason, t, state, list(names))
 
 
 class Plant:
@@ -515,10 +531,9 @@ class Plant:
             first = -1  # off the grid: times t + k dt
         taken = plant_integrate_at(self._addresses, float(t), first, steps, array, self._params, u1, u2, self._stages, self._scratch)
         # plant_integrate stops after the step that left the bound, so a bad last step returns taken == steps
-        if taken < steps or not np.all(np.isfinite(array)) or np.max(np.abs(array)) > self.scenario.simulation.state_bound:
-            reason = "state is not finite (NaN or Inf)" if not np.all(np.isfinite(array)) else (
-                f"a state component exceeds simulation.state_bound={self.scenario.simulation.state_bound:g}")
-            raise SimulationDiverged(reason, float(t) + taken * self.dt, array, list(self.state_names))
+        bound = self.scenario.simulation.state_bound
+        if taken < steps or not np.all(np.isfinite(array)) or np.max(np.abs(array)) > bound:
+            raise plant_diverged(array, float(t) + taken * self.dt, bound, self.state_names)
         return array
 
     def measure(self, state) -> tuple[np.ndarray, np.ndarray]:

@@ -14,6 +14,12 @@ its share with a PI loop on the wheel speed, which makes the torques of the dyna
 at each sample (the errors are the true tracking errors; under the velocity interface ``tau1,
 tau2`` are the motors' torques at the sample) and, in its provenance, how far the estimate was
 from the truth.
+
+When the robot takes torques and every sensor kind has a compiled form (the shipped ones do),
+the loop runs in compiled code (:mod:`nftsm.kernel.sensed_loop`, :func:`compiled_loop_runs`),
+stopping only where a tracker plans in Python: the same functions in the same order, so the
+Result is the same bit for bit as through :class:`~nftsm.simulation.loop.SampledLoop`, which
+runs the others (a velocity-driven robot, a sensor kind registered without a compiled form).
 """
 
 from __future__ import annotations
@@ -23,11 +29,14 @@ import time
 import numpy as np
 
 from nftsm.kernel import layout as L
+from nftsm.kernel import sensed_loop as K
 from nftsm.kernel.lowering import state_names
 from nftsm.result import package_versions, result_from_trace
 from nftsm.scenario.schema import Scenario, load_scenario
-from nftsm.sensing.sensors import RobotGeometry, SensorSuite
-from nftsm.simulation.component import Controller, Plant
+from nftsm.sensing.estimation import S_THETA, S_V, S_W, S_X
+from nftsm.sensing.sensors import B_DRAWS, B_EVERY, B_STATE, SENSORS, RobotGeometry, SensorSuite, kind_generator
+from nftsm.simulation.component import Controller, Plant, plant_diverged
+from nftsm.simulation.loop import SampledLoop, check_bounded
 
 
 def sensor_suite(scenario: Scenario) -> SensorSuite:
@@ -166,6 +175,131 @@ class MeasuredController:
         self.controller.update()
 
 
+def compiled_loop_runs(scenario: Scenario) -> bool:
+    """Whether :func:`simulate_sensed` runs ``scenario`` in compiled code: a torque-driven robot whose
+    sensor kinds all have a compiled form (:class:`nftsm.sensing.sensors.CompiledSensor`)."""
+    if scenario.actuator.interface == "velocity" or scenario.sensor.enabled:
+        return False
+    return not scenario.sensor.sensed or all(SENSORS.get(name).compiled is not None for name in scenario.sensor.kinds)
+
+
+class CompiledLoop:
+    """A run of :func:`simulate_sensed` in compiled code (:mod:`nftsm.kernel.sensed_loop`), on the
+    arrays of its :class:`~nftsm.Controller` (whose planner plans between the compiled stretches) and
+    :class:`~nftsm.Plant`, the sensors' blocks and states, and their noise drawn before the run.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        A scenario for which :func:`compiled_loop_runs` holds.
+    controller : nftsm.Controller
+        Its controller, torque output.
+    plant : nftsm.Plant
+        Its plant.
+    """
+
+    def __init__(self, scenario: Scenario, controller: Controller, plant: Plant):
+        self.scenario = scenario
+        self.controller = controller
+        self.plant = plant
+        sim = scenario.simulation
+        self.sample_time = sim.sample_time
+        self.steps_per_sample = round(sim.sample_time / sim.dt)
+        kinds = scenario.sensor.kinds if scenario.sensor.sensed else ()
+        geometry = RobotGeometry(scenario.robot.r, scenario.robot.R)
+        forms = [SENSORS.get(name).compiled for name in kinds]
+        blocks = [np.array(form.lower(scenario.sensor.settings_of(name), geometry, sim.sample_time), dtype=np.float64)
+                  for name, form in zip(kinds, forms, strict=True)]
+        self._callbacks = [form.callbacks(name) for name, form in zip(kinds, forms, strict=True)]  # kept alive: called by address
+        self.sensors = np.array([[c.address for c in made] for made in self._callbacks], dtype=np.int64).reshape(-1, 3)
+        self.blocks = np.concatenate(blocks) if blocks else np.zeros(0)
+        self.states = np.zeros(int(sum(block[B_STATE] for block in blocks)))
+        self.spans = np.zeros((len(blocks), 5), dtype=np.int64)
+        block_at = state_at = 0
+        for i, block in enumerate(blocks):
+            self.spans[i, :4] = block_at, block_at + block.size, state_at, state_at + int(block[B_STATE])
+            block_at, state_at = block_at + block.size, state_at + int(block[B_STATE])
+        self.kinds = kinds
+        self.raw = np.full(7, np.nan)
+        self.truth = np.zeros(5)
+        self.info = np.zeros(K.INFO_LENGTH)
+        estimation = controller.estimation
+        self.estimation = estimation._addresses if estimation is not None else np.zeros(2, dtype=np.int64)
+        self.estimation_block = estimation.block if estimation is not None else np.zeros(1)
+        self.estimation_state = estimation.state if estimation is not None else np.zeros(1)
+
+    def _noise(self, n_samples: int) -> tuple[np.ndarray, np.ndarray]:
+        """Each kind's draws for its readings at samples ``0 .. n_samples``, from its generator, and the cursors."""
+        streams = []
+        for i, name in enumerate(self.kinds):
+            block = self.blocks[self.spans[i, 0]:self.spans[i, 1]]
+            readings = n_samples // int(block[B_EVERY]) + 1
+            rng = kind_generator(self.scenario.sensor.seed, name)
+            streams.append(rng.standard_normal(readings * int(block[B_DRAWS])))
+        starts = np.cumsum([0] + [stream.size for stream in streams])[:-1]
+        self.spans[:, 4] = starts
+        return (np.concatenate(streams) if streams else np.zeros(0)), self.spans[:, 4].copy()
+
+    def run(self, n_samples: int, trace, weights, errors, commands) -> None:
+        """Samples ``0 .. n_samples`` into the rows of ``trace``, ``weights``, ``errors`` and ``commands``.
+
+        Raises
+        ------
+        nftsm.errors.SimulationDiverged
+            As the Python loop: a state NaN/Inf or beyond the bound at a sample (plant and
+            controller) or after a plant step (the plant).
+        nftsm.errors.SingularControl
+            The law met its singularity.
+        ScenarioError
+            The estimation refused a reading.
+        """
+        controller, plant = self.controller, self.plant
+        controller.reset()
+        noise, cursors = self._noise(n_samples)
+        state = plant.reset()
+        span = controller._state_span
+        arrays = (self.sensors, self.spans, self.blocks, self.states, noise, cursors, self.estimation, self.estimation_block,
+                  self.estimation_state, state, plant._params)
+        status = K.loop_start(*arrays, controller._work, span.start, span.stop, self.truth, self.raw, self.info)
+        planner = controller.planner
+        every = controller._plan_every if planner is not None else n_samples + 1
+        k = 0
+        while status == K.STATUS_OK:
+            if planner is not None:
+                pose, speeds = self._measured()
+                controller.plan(k * self.sample_time, pose, speeds)
+            stop = min(k + every, n_samples + 1)
+            status = K.run_samples(k, stop, n_samples, self.sample_time, self.steps_per_sample, controller._addresses,
+                                   *arrays, plant._stages, plant._scratch, controller._params, controller._work,
+                                   controller._queue, controller._output, span.start, span.stop, controller._record_rate,
+                                   controller._record, self.truth, self.raw, trace, weights, errors, commands, self.info)
+            if stop > n_samples:
+                break
+            k = stop
+        self._raise_for(status, state)
+
+    def _measured(self) -> tuple[np.ndarray, np.ndarray]:
+        """The pose and speeds the controller reads at the current sample: the estimate, or the truth."""
+        if self.kinds:
+            return self.estimation_state[S_X:S_THETA + 1], self.estimation_state[S_V:S_W + 1]
+        return self.truth[:3], self.truth[3:]
+
+    def _raise_for(self, status: int, state: np.ndarray) -> None:
+        """The error of the Python loop for a stop of the compiled loop with ``status``."""
+        if status == K.STATUS_OK:
+            return
+        scenario, controller = self.scenario, self.controller
+        bound = scenario.simulation.state_bound
+        if status == K.STATUS_PLANT_DIVERGED:
+            raise plant_diverged(state, float(self.info[K.I_TIME]), bound, self.plant.state_names)
+        t = int(self.info[K.I_SAMPLE]) * self.sample_time
+        if status == K.STATUS_SINGULAR:
+            controller._singular(t)
+        if status == K.STATUS_ESTIMATION:
+            raise controller.estimation.refusal(int(self.info[K.I_DETAIL]), t, self.raw)
+        check_bounded(t, np.concatenate([state, controller.state]), bound, state_names(scenario))
+
+
 def simulate_sensed(scenario: Scenario | str, overrides=None):
     """Simulate a sensed scenario (``sensor.kind`` other than ``"ideal"``), one of a velocity-driven
     robot (``actuator.interface = "velocity"``) or one whose tracker plans in Python through the sampled loop.
@@ -195,8 +329,6 @@ def simulate_sensed(scenario: Scenario | str, overrides=None):
     nftsm.errors.SingularControl
         The law met its singularity.
     """
-    from nftsm.simulation.loop import SampledLoop, check_bounded
-
     if not isinstance(scenario, Scenario) or overrides:
         scenario = load_scenario(scenario, overrides)
     sim = scenario.simulation
@@ -236,7 +368,10 @@ def simulate_sensed(scenario: Scenario | str, overrides=None):
             errors[k, 3:] = estimated_speeds - speeds
 
     started = time.perf_counter()
-    loop.run(MeasuredController(controller) if sensed else controller, n_samples + 1, observe=observe, inspect=inspect)
+    if compiled_loop_runs(scenario):
+        CompiledLoop(scenario, controller, robot).run(n_samples, trace, weight_trace, errors, commands)
+    else:
+        loop.run(MeasuredController(controller) if sensed else controller, n_samples + 1, observe=observe, inspect=inspect)
     wall = time.perf_counter() - started
     provenance = {"versions": package_versions(), "seed": scenario.estimator.seed, "wall_time_s": wall}
     if sensed:

@@ -241,32 +241,15 @@ def get_observer(name: str) -> Observer:
     return OBSERVERS.get(name)
 
 
-_CALLBACKS: dict[tuple, tuple] = {}
-
-
 def callbacks(observer: Observer) -> tuple:
     """``(reset, update)`` of ``observer`` as C callbacks of :data:`RESET_SIGNATURE` and
-    :data:`UPDATE_SIGNATURE` (numba ``cfunc`` objects, cached on disk when the functions' module has
-    a file), kept alive here: compiled code called from Python takes them as their addresses
-    (:func:`nftsm.jit.intrinsics.function_at`), so it is compiled once for every observer kind."""
-    from numba import cfunc
-
+    :data:`UPDATE_SIGNATURE` (:func:`nftsm.jit.intrinsics.c_callbacks`): compiled code called
+    from Python takes them as their addresses, so it is compiled once for every observer kind."""
     from nftsm.jit.compile import python_function
-    from nftsm.jit.intrinsics import remember_callback
+    from nftsm.jit.intrinsics import c_callbacks
 
     functions = (python_function(observer.reset), python_function(observer.update))
-    key = (observer.name, *functions)
-    if key not in _CALLBACKS:
-        made = []
-        for signature, function in zip((RESET_SIGNATURE, UPDATE_SIGNATURE), functions, strict=True):
-            try:
-                pointer = cfunc(signature, cache=True, error_model="numpy", _nrt=False)(function)
-            except RuntimeError:  # no file to cache beside (a kind typed into a REPL or a notebook)
-                pointer = cfunc(signature, error_model="numpy", _nrt=False)(function)
-            remember_callback(pointer.address, function)
-            made.append(pointer)
-        _CALLBACKS[key] = tuple(made)
-    return _CALLBACKS[key]
+    return c_callbacks(("observer", observer.name, *functions), (RESET_SIGNATURE, UPDATE_SIGNATURE), functions)
 
 
 def standalone(kind: str, settings: BaseModel | dict | None = None, channels: int = 1, **fields) -> StandaloneObserver:

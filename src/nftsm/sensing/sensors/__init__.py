@@ -36,10 +36,29 @@ sensor's state over a run::
 ``robot`` is :class:`RobotGeometry` (the true wheel radius and half axle); ``rng`` a
 :class:`numpy.random.Generator` of its own, seeded from ``sensor.seed`` and the kind's name, so
 one kind's noise does not change when another kind is added.
+
+A compiled kind
+---------------
+A kind registered with ``compiled=`` (:class:`CompiledSensor`; the shipped ``encoders``,
+``gyro`` and ``external_pose`` are) is three compiled functions on flat arrays, its model is
+:class:`CompiledModel` and a run of it steps in compiled code
+(:mod:`nftsm.kernel.sensed_loop`)::
+
+    reset(block, state, truth)
+    step(block, state, dt, truth)
+    read(block, state, k, t, truth, raw, noise)
+
+``block`` is ``lower(settings, robot, sample_time)``: its first entries are :data:`B_EVERY` (the
+samples between readings), :data:`B_DRAWS` (the standard normal draws a reading takes) and
+:data:`B_STATE` (the length of ``state``). ``read`` is called at every sample; at a reading
+sample (``k % every == 0``) ``noise`` holds the reading's ``draws`` standard normal draws, at
+others it is empty. The draws come from the kind's generator in order, so a kind's readings are
+the same whether its run steps in Python or in compiled code.
 """
 
 from __future__ import annotations
 
+import functools
 import math
 import zlib
 from collections.abc import Callable
@@ -47,15 +66,30 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from numba import types
 from pydantic import BaseModel
 
-from nftsm.jit.compile import compiled
+from nftsm.errors import RegistrationError
+from nftsm.jit.compile import compiled, is_numba_function
 from nftsm.records import Registry, check_record
 from nftsm.validation import SettingsModel
 
 RAW_FIELDS = ("ticks_1", "ticks_2", "gyro", "x", "y", "theta", "pose_stamp")
 """The entries of the raw measurement, in order."""
 TICKS_1, TICKS_2, GYRO, POSE_X, POSE_Y, POSE_THETA, POSE_STAMP = range(len(RAW_FIELDS))
+
+B_EVERY, B_DRAWS, B_STATE = range(3)
+"""The header of a compiled kind's block: samples between readings, draws per reading, state length."""
+BLOCK_HEADER = 3
+"""Entries of that header: a kind's own fields start here."""
+
+_ARRAY = types.float64[::1]
+RESET_SIGNATURE = types.void(_ARRAY, _ARRAY, _ARRAY)
+"""numba signature of a compiled kind's ``reset(block, state, truth)``."""
+STEP_SIGNATURE = types.void(_ARRAY, _ARRAY, types.float64, _ARRAY)
+"""numba signature of ``step(block, state, dt, truth)``."""
+READ_SIGNATURE = types.void(_ARRAY, _ARRAY, types.int64, types.float64, _ARRAY, _ARRAY, _ARRAY)
+"""numba signature of ``read(block, state, k, t, truth, raw, noise)``."""
 
 
 class SensorSettings(SettingsModel):
@@ -68,6 +102,64 @@ class RobotGeometry:
 
     r: float
     R: float
+
+
+@dataclass(frozen=True)
+class CompiledSensor:
+    """The compiled form of a sensor kind (the module docstring, "A compiled kind").
+
+    Attributes
+    ----------
+    lower : callable
+        ``lower(settings, robot, sample_time) -> sequence of float``: the block, starting with
+        ``every, draws, state_length`` (:data:`BLOCK_HEADER` entries).
+    reset, step, read : callable
+        numba-compiled functions of :data:`RESET_SIGNATURE`, :data:`STEP_SIGNATURE` and
+        :data:`READ_SIGNATURE`.
+    """
+
+    lower: Callable[..., Any]
+    reset: Callable[..., Any]
+    step: Callable[..., Any]
+    read: Callable[..., Any]
+
+    def callbacks(self, name: str) -> tuple:
+        """``(reset, step, read)`` as C callbacks (:func:`nftsm.jit.intrinsics.c_callbacks`), for
+        the compiled loop, which takes them by address."""
+        from nftsm.jit.compile import python_function
+        from nftsm.jit.intrinsics import c_callbacks
+
+        functions = tuple(python_function(f) for f in (self.reset, self.step, self.read))
+        return c_callbacks(("sensor", name, *functions), (RESET_SIGNATURE, STEP_SIGNATURE, READ_SIGNATURE), functions)
+
+
+class CompiledModel:
+    """The model of a compiled kind over one run (the module docstring's contract), on its
+    :class:`CompiledSensor`'s block and state: the noise of a reading drawn from ``rng``."""
+
+    def __init__(self, form: CompiledSensor, settings, robot, sample_time: float, rng):
+        self.form = form
+        self.block = np.array(form.lower(settings, robot, sample_time), dtype=np.float64)
+        self.state = np.zeros(int(self.block[B_STATE]))
+        self.every = int(self.block[B_EVERY])
+        self.draws = int(self.block[B_DRAWS])
+        self.rng = rng
+        self._none = np.empty(0)
+
+    def reset(self, truth) -> None:
+        self.form.reset(self.block, self.state, _truth(truth))
+
+    def step(self, t: float, dt: float, truth) -> None:
+        self.form.step(self.block, self.state, float(dt), _truth(truth))
+
+    def read(self, k: int, t: float, truth, raw) -> None:
+        reading = self.draws and k % self.every == 0
+        noise = self.rng.standard_normal(self.draws) if reading else self._none
+        self.form.read(self.block, self.state, int(k), float(t), _truth(truth), raw, noise)
+
+
+def _truth(truth) -> np.ndarray:
+    return np.ascontiguousarray(truth, dtype=np.float64)
 
 
 @dataclass(frozen=True)
@@ -90,6 +182,8 @@ class Sensor:
         ``None`` for every sample; checked to be a whole number of samples.
     description : str
         One line for the docs.
+    compiled : CompiledSensor or None
+        Its compiled form (a run of it steps in compiled code), or None.
     """
 
     name: str
@@ -98,6 +192,7 @@ class Sensor:
     model: Callable[..., Any]
     period: Callable[[Any, float], float | None]
     description: str = ""
+    compiled: CompiledSensor | None = None
 
 
 SENSORS: Registry[Sensor] = Registry(
@@ -106,9 +201,9 @@ SENSORS: Registry[Sensor] = Registry(
 )
 
 
-def register_sensor(name: str, settings: type[BaseModel], writes: tuple[int, ...], model: Callable[..., Any],
+def register_sensor(name: str, settings: type[BaseModel], writes: tuple[int, ...], model: Callable[..., Any] | None = None,
                     period: Callable[[Any, float], float | None] | None = None, *, description: str = "",
-                    replace: bool = False) -> Sensor:
+                    compiled: CompiledSensor | None = None, replace: bool = False) -> Sensor:
     """Add a sensor kind, selectable in ``sensor.kind``.
 
     Parameters
@@ -119,14 +214,16 @@ def register_sensor(name: str, settings: type[BaseModel], writes: tuple[int, ...
         Its settings model (subclass :class:`SensorSettings`); every field needs a default.
     writes : tuple of int
         Indices of :data:`RAW_FIELDS` its model writes.
-    model : callable
+    model : callable, optional
         ``model(settings, robot, sample_time, rng)`` returning an object with ``reset``, ``step``
-        and ``read`` (the module docstring).
+        and ``read`` (the module docstring); by default, with ``compiled``, its :class:`CompiledModel`.
     period : callable, optional
         ``period(settings, sample_time)``: seconds between readings, or ``None`` (every sample,
         the default).
     description : str, optional
         One line for the docs.
+    compiled : CompiledSensor, optional
+        The kind's compiled form (the module docstring, "A compiled kind").
     replace : bool
         Allow replacing a registered kind of the same name.
 
@@ -137,10 +234,20 @@ def register_sensor(name: str, settings: type[BaseModel], writes: tuple[int, ...
     Raises
     ------
     RegistrationError
-        A bad or taken name, or settings whose defaults fail.
+        A bad or taken name, neither ``model`` nor ``compiled``, a compiled form whose functions
+        are not compiled, or settings whose defaults fail.
     """
-    record = Sensor(name, settings, tuple(int(i) for i in writes), model, period or every_sample, description)
+    if model is None:
+        if compiled is None:
+            raise RegistrationError(f"sensor kind {name!r}: give its model, its compiled form (compiled=), or both")
+        model = functools.partial(CompiledModel, compiled)
+    record = Sensor(name, settings, tuple(int(i) for i in writes), model, period or every_sample, description, compiled)
     check_record(record, "sensor kind", lowering=False)
+    if compiled is not None:
+        for attribute in ("reset", "step", "read"):
+            if not is_numba_function(getattr(compiled, attribute)):
+                raise RegistrationError(f"sensor kind {name!r}: compiled.{attribute} must be a numba-compiled function "
+                                        f"(@numba.njit or nftsm.jit.compile.compiled); got {getattr(compiled, attribute)!r}")
     return SENSORS.add(record, replace=replace)
 
 
@@ -241,4 +348,5 @@ class SensorSuite:
         return self.raw.copy()
 
 
-__all__ = ["RAW_FIELDS", "SENSORS", "RobotGeometry", "Sensor", "SensorSettings", "SensorSuite", "register_sensor"]
+__all__ = ["RAW_FIELDS", "SENSORS", "CompiledModel", "CompiledSensor", "RobotGeometry", "Sensor", "SensorSettings", "SensorSuite",
+           "register_sensor"]

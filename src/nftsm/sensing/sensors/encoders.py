@@ -24,9 +24,13 @@ import math
 
 from pydantic import Field, field_validator
 
+from nftsm.jit.compile import compiled
 from nftsm.sensing.sensors import (
+    B_EVERY,
+    BLOCK_HEADER,
     TICKS_1,
     TICKS_2,
+    CompiledSensor,
     SensorSettings,
     check_rate,
     rate_period,
@@ -71,39 +75,52 @@ class EncoderSettings(SensorSettings):
         return value
 
 
-class Encoders:
-    """The encoders' state over one run: the distance driven, the initial heading, the reading schedule."""
-
-    def __init__(self, settings: EncoderSettings, robot, sample_time: float, rng):
-        self.settings = settings
-        self.robot = robot
-        self.every = samples_per_period(rate_period(settings.rate), sample_time)
-        self.rng = rng
-        self.scale = settings.ticks_per_rev / (2.0 * math.pi)
-
-    def reset(self, truth) -> None:
-        self.distance = 0.0
-        self.theta0 = float(truth[2])
-        self.speed = float(truth[3])
-
-    def step(self, t: float, dt: float, truth) -> None:
-        speed = float(truth[3])
-        self.distance += 0.5 * dt * (self.speed + speed)
-        self.speed = speed
-
-    def angles(self, truth) -> tuple[float, float]:
-        """The true wheel angles (rad) at the current state."""
-        turn = self.robot.R * (float(truth[2]) - self.theta0)
-        return (self.distance + turn) / self.robot.r, (self.distance - turn) / self.robot.r
-
-    def read(self, k: int, t: float, truth, raw) -> None:
-        if k % self.every:
-            return
-        noise = self.settings.tick_noise
-        for index, angle in zip((TICKS_1, TICKS_2), self.angles(truth)):
-            counts = angle * self.scale + (noise * self.rng.standard_normal() if noise > 0 else 0.0)
-            raw[index] = float(math.floor(counts))
+# The block: the header, then these fields; the state: the distance driven, the initial heading, the last speed.
+E_SCALE, E_NOISE, E_AXLE, E_RADIUS = range(BLOCK_HEADER, BLOCK_HEADER + 4)
+E_DISTANCE, E_THETA0, E_SPEED = range(3)
 
 
-register_sensor("encoders", EncoderSettings, (TICKS_1, TICKS_2), Encoders, settings_period,
+def lower_encoders(settings: EncoderSettings, robot, sample_time: float) -> list[float]:
+    """The block: reading every ``samples_per_period(1 / rate)`` samples, two draws a reading when
+    there is tick noise, the ticks per radian, the tick noise and the true half axle and radius."""
+    every = samples_per_period(rate_period(settings.rate), sample_time)
+    draws = 2 if settings.tick_noise > 0 else 0
+    return [every, draws, 3, settings.ticks_per_rev / (2.0 * math.pi), settings.tick_noise, robot.R, robot.r]
+
+
+@compiled
+def encoders_reset(block, state, truth):
+    """Nothing driven yet; the heading and speed at t = 0 remembered."""
+    state[E_DISTANCE] = 0.0
+    state[E_THETA0] = truth[2]
+    state[E_SPEED] = truth[3]
+
+
+@compiled
+def encoders_step(block, state, dt, truth):
+    """The distance driven over a plant step, by the trapezoidal rule on the speed."""
+    speed = truth[3]
+    state[E_DISTANCE] += 0.5 * dt * (state[E_SPEED] + speed)
+    state[E_SPEED] = speed
+
+
+@compiled
+def encoders_read(block, state, k, t, truth, raw, noise):
+    r"""The ticks of both wheels at a reading sample: :math:`\lfloor \varphi N/2\pi + n \rfloor`."""
+    if k % int(block[B_EVERY]):
+        return
+    turn = block[E_AXLE] * (truth[2] - state[E_THETA0])
+    scale = block[E_SCALE]
+    std = block[E_NOISE]
+    angle_1 = (state[E_DISTANCE] + turn) / block[E_RADIUS]
+    angle_2 = (state[E_DISTANCE] - turn) / block[E_RADIUS]
+    raw[TICKS_1] = float(math.floor(angle_1 * scale + (std * noise[0] if std > 0 else 0.0)))
+    raw[TICKS_2] = float(math.floor(angle_2 * scale + (std * noise[1] if std > 0 else 0.0)))
+
+
+ENCODERS = CompiledSensor(lower_encoders, encoders_reset, encoders_step, encoders_read)
+"""The compiled form of the encoders."""
+
+
+register_sensor("encoders", EncoderSettings, (TICKS_1, TICKS_2), period=settings_period, compiled=ENCODERS,
                 description="Wheel encoders: angles quantised to ticks, read at a rate (odometry and speeds by the observer).")

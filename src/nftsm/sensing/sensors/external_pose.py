@@ -10,15 +10,19 @@ theta), and theta is wrapped to [-pi, pi), as a localiser reports it.
 
 from __future__ import annotations
 
-from collections import deque
+import math
 
 from pydantic import Field, field_validator
 
+from nftsm.jit.compile import compiled
 from nftsm.sensing.sensors import (
+    B_EVERY,
+    BLOCK_HEADER,
     POSE_STAMP,
     POSE_THETA,
     POSE_X,
     POSE_Y,
+    CompiledSensor,
     SensorSettings,
     register_sensor,
     samples_per_period,
@@ -47,37 +51,74 @@ class ExternalPoseSettings(SensorSettings):
         return finite_non_negative(info.field_name, value)
 
 
-class ExternalPose:
-    """The localiser's state over one run: the fixes taken and not yet delivered."""
-
-    def __init__(self, settings: ExternalPoseSettings, robot, sample_time: float, rng):
-        self.settings = settings
-        self.every = samples_per_period(1.0 / settings.rate, sample_time)
-        self.sample_time = sample_time
-        self.rng = rng
-
-    def reset(self, truth) -> None:
-        self.pending: deque = deque()
-
-    def step(self, t: float, dt: float, truth) -> None:
-        pass
-
-    def read(self, k: int, t: float, truth, raw) -> None:
-        settings = self.settings
-        if k % self.every == 0:
-            noise = [settings.position_std * self.rng.standard_normal() if settings.position_std > 0 else 0.0,
-                     settings.position_std * self.rng.standard_normal() if settings.position_std > 0 else 0.0,
-                     settings.heading_std * self.rng.standard_normal() if settings.heading_std > 0 else 0.0]
-            fix = (float(truth[0]) + noise[0], float(truth[1]) + noise[1], wrap_pi(float(truth[2]) + noise[2]))
-            self.pending.append((t + settings.latency, t, fix))
-        delivered = None
-        while self.pending and self.pending[0][0] <= t + 1e-9 * self.sample_time:
-            delivered = self.pending.popleft()
-        if delivered is not None:
-            _, stamp, (x, y, theta) = delivered
-            raw[POSE_X], raw[POSE_Y], raw[POSE_THETA], raw[POSE_STAMP] = x, y, theta, stamp
+# The block: the header, then these fields. The state: the fixes taken and not yet delivered, a
+# ring of (arrival, stamp, x, y, theta) entries after its count and first index.
+X_LATENCY, X_POSITION_STD, X_HEADING_STD, X_SAMPLE_TIME, X_CAPACITY = range(BLOCK_HEADER, BLOCK_HEADER + 5)
+X_COUNT, X_FIRST, X_RING = range(3)
+X_ENTRY = 5
 
 
-register_sensor("external_pose", ExternalPoseSettings, (POSE_X, POSE_Y, POSE_THETA, POSE_STAMP), ExternalPose,
-                settings_period,
+def lower_external_pose(settings: ExternalPoseSettings, robot, sample_time: float) -> list[float]:
+    """The block: a fix every ``samples_per_period(1 / rate)`` samples, a draw for each of x and y
+    (with position noise) and one for theta (with heading noise), the latency, the noises, the
+    sample time and the ring's capacity: the fixes that can be under way at once, and one spare."""
+    every = samples_per_period(1.0 / settings.rate, sample_time)
+    draws = 2 * int(settings.position_std > 0) + int(settings.heading_std > 0)
+    capacity = math.ceil(settings.latency / (every * sample_time)) + 2
+    return [every, draws, X_RING + X_ENTRY * capacity, settings.latency, settings.position_std, settings.heading_std,
+            sample_time, capacity]
+
+
+@compiled
+def external_pose_reset(block, state, truth):
+    """No fix under way."""
+    state[X_COUNT] = 0.0
+    state[X_FIRST] = 0.0
+
+
+@compiled
+def external_pose_step(block, state, dt, truth):
+    """Nothing follows the plant between samples."""
+
+
+@compiled
+def external_pose_read(block, state, k, t, truth, raw, noise):
+    """At a fix's sample, the noisy pose taken; at every sample, the newest fix that has arrived delivered
+    (with its stamp), those before it dropped."""
+    capacity = int(block[X_CAPACITY])
+    if k % int(block[B_EVERY]) == 0:
+        position_std, heading_std = block[X_POSITION_STD], block[X_HEADING_STD]
+        drawn = 0
+        noise_x = noise_y = noise_theta = 0.0
+        if position_std > 0:
+            noise_x = position_std * noise[0]
+            noise_y = position_std * noise[1]
+            drawn = 2
+        if heading_std > 0:
+            noise_theta = heading_std * noise[drawn]
+        entry = X_RING + X_ENTRY * ((int(state[X_FIRST]) + int(state[X_COUNT])) % capacity)
+        state[entry] = t + block[X_LATENCY]
+        state[entry + 1] = t
+        state[entry + 2] = truth[0] + noise_x
+        state[entry + 3] = truth[1] + noise_y
+        state[entry + 4] = wrap_pi(truth[2] + noise_theta)
+        state[X_COUNT] += 1.0
+    delivered = -1
+    while state[X_COUNT] > 0 and state[X_RING + X_ENTRY * int(state[X_FIRST])] <= t + 1e-9 * block[X_SAMPLE_TIME]:
+        delivered = X_RING + X_ENTRY * int(state[X_FIRST])
+        state[X_FIRST] = float((int(state[X_FIRST]) + 1) % capacity)
+        state[X_COUNT] -= 1.0
+    if delivered >= 0:
+        raw[POSE_X] = state[delivered + 2]
+        raw[POSE_Y] = state[delivered + 3]
+        raw[POSE_THETA] = state[delivered + 4]
+        raw[POSE_STAMP] = state[delivered + 1]
+
+
+EXTERNAL_POSE = CompiledSensor(lower_external_pose, external_pose_reset, external_pose_step, external_pose_read)
+"""The compiled form of the external pose."""
+
+
+register_sensor("external_pose", ExternalPoseSettings, (POSE_X, POSE_Y, POSE_THETA, POSE_STAMP), period=settings_period,
+                compiled=EXTERNAL_POSE,
                 description="The pose from a localiser at a rate, with latency and noise (theta wrapped).")

@@ -17,8 +17,12 @@ import math
 
 from pydantic import Field, field_validator
 
+from nftsm.jit.compile import compiled
 from nftsm.sensing.sensors import (
+    B_EVERY,
+    BLOCK_HEADER,
     GYRO,
+    CompiledSensor,
     SensorSettings,
     check_rate,
     rate_period,
@@ -54,30 +58,50 @@ class GyroSettings(SensorSettings):
         return finite_values(info.field_name, value)
 
 
-class Gyro:
-    """The gyro's state over one run: its bias and reading schedule."""
-
-    def __init__(self, settings: GyroSettings, robot, sample_time: float, rng):
-        self.settings = settings
-        self.every = samples_per_period(rate_period(settings.rate), sample_time)
-        self.period = self.every * sample_time
-        self.rng = rng
-
-    def reset(self, truth) -> None:
-        self.bias = self.settings.bias
-
-    def step(self, t: float, dt: float, truth) -> None:
-        pass
-
-    def read(self, k: int, t: float, truth, raw) -> None:
-        if k % self.every:
-            return
-        settings = self.settings
-        noise = settings.noise_density / math.sqrt(self.period) * self.rng.standard_normal() if settings.noise_density > 0 else 0.0
-        raw[GYRO] = float(truth[4]) + self.bias + noise
-        if settings.bias_walk > 0:
-            self.bias += settings.bias_walk * math.sqrt(self.period) * self.rng.standard_normal()
+# The block: the header, then these fields; the state: the bias.
+G_DENSITY, G_BIAS, G_WALK, G_PERIOD = range(BLOCK_HEADER, BLOCK_HEADER + 4)
+G_BIAS_NOW = 0
 
 
-register_sensor("gyro", GyroSettings, (GYRO,), Gyro, settings_period,
+def lower_gyro(settings: GyroSettings, robot, sample_time: float) -> list[float]:
+    """The block: reading every ``samples_per_period(1 / rate)`` samples, a draw a reading for the
+    white noise and one for the bias walk (each when it is on), the noise density, the initial
+    bias, the bias walk and the reading period."""
+    every = samples_per_period(rate_period(settings.rate), sample_time)
+    draws = int(settings.noise_density > 0) + int(settings.bias_walk > 0)
+    return [every, draws, 1, settings.noise_density, settings.bias, settings.bias_walk, every * sample_time]
+
+
+@compiled
+def gyro_reset(block, state, truth):
+    """The bias at t = 0."""
+    state[G_BIAS_NOW] = block[G_BIAS]
+
+
+@compiled
+def gyro_step(block, state, dt, truth):
+    """Nothing follows the plant between readings."""
+
+
+@compiled
+def gyro_read(block, state, k, t, truth, raw, noise):
+    """The yaw rate, its bias and white noise at a reading sample; then the bias's walk."""
+    if k % int(block[B_EVERY]):
+        return
+    density = block[G_DENSITY]
+    drawn = 0
+    white = 0.0
+    if density > 0:
+        white = density / math.sqrt(block[G_PERIOD]) * noise[0]
+        drawn = 1
+    raw[GYRO] = truth[4] + state[G_BIAS_NOW] + white
+    if block[G_WALK] > 0:
+        state[G_BIAS_NOW] += block[G_WALK] * math.sqrt(block[G_PERIOD]) * noise[drawn]
+
+
+GYRO_FORM = CompiledSensor(lower_gyro, gyro_reset, gyro_step, gyro_read)
+"""The compiled form of the gyro."""
+
+
+register_sensor("gyro", GyroSettings, (GYRO,), period=settings_period, compiled=GYRO_FORM,
                 description="A yaw-rate gyro with white noise and a bias random walk.")
