@@ -175,21 +175,51 @@ def planned_run(nmpc):
 
 @pytest.mark.slow
 def test_the_controller_plans_at_the_period_and_commands_the_plan_in_between(planned_run):
-    """One plan every 50 samples of 1 ms from t = 0 (41 in 2 s), each starting from the measured
-    speeds; between plans v_c and w_c are the plan's line v0 + a (t - t0), w0 + alpha (t - t0)."""
+    """One plan every 50 samples of 1 ms from t = 0 (41 in 2 s), each starting from the speeds the
+    previous plan commands at its time (the first from the reference's at t = 0); between plans
+    v_c and w_c are the plan's line v0 + a (t - t0), w0 + alpha (t - t0): continuous."""
     result, plans = planned_run
     assert plans.shape == (41, 5)
     assert np.allclose(plans[:, 0], 0.05 * np.arange(41), rtol=0, atol=1e-12)
+    t0, v0, w0, a, alpha = plans.T
+    reference = result.scenario.reference
+    first = reference.record.sample(0.0, reference.record.block(reference.settings))
+    assert (v0[0], w0[0]) == (first[3], first[4])
+    assert np.allclose(v0[1:], v0[:-1] + a[:-1] * 0.05, rtol=0, atol=1e-12)
+    assert np.allclose(w0[1:], w0[:-1] + alpha[:-1] * 0.05, rtol=0, atol=1e-12)
     t, v_c, w_c = (np.asarray(result[name]) for name in ("t", "v_c", "w_c"))
-    v, w = np.asarray(result["v"]), np.asarray(result["w"])
     index = np.minimum(np.floor(t / 0.05 + 1e-9).astype(int), 40)
     t0, v0, w0, a, alpha = plans[index].T
-    assert np.allclose(v0[::50], v[::50], rtol=0, atol=1e-12) and np.allclose(w0[::50], w[::50], rtol=0, atol=1e-12)
     assert np.allclose(v_c, v0 + a * (t - t0), rtol=0, atol=1e-12)
     assert np.allclose(w_c, w0 + alpha * (t - t0), rtol=0, atol=1e-12)
     timing = result.provenance["planner"]
     assert timing["kind"] == "nmpc" and timing["calls"] == 41 and timing["failures"] == 0
     assert 0.0 < timing["median"] <= timing["p99"] <= timing["max"]
+
+
+@pytest.mark.slow
+def test_planned_from_measured_speeds_each_plan_starts_at_them_and_noisy_ones_break_the_solves(nmpc):
+    """``initial_speeds = "measured"``: each plan starts from the measured speeds; from encoder speeds
+    differenced at 1 kHz (1024 ticks, tick noise) solves fail, while from the commanded speeds none does."""
+    import nftsm
+
+    measured = nftsm.simulate("paper-sine", {**PLANNED, "simulation.duration": 0.5, "kinematic.nmpc.initial_speeds": "measured"})
+    plans = []
+    original = nmpc.NmpcPlanner.plan
+    patch = pytest.MonkeyPatch()
+    patch.setattr(nmpc.NmpcPlanner, "plan", lambda self, t, pose, speeds: plans.append(original(self, t, pose, speeds)) or plans[-1])
+    try:
+        again = nftsm.simulate("paper-sine", {**PLANNED, "simulation.duration": 0.5, "kinematic.nmpc.initial_speeds": "measured"})
+    finally:
+        patch.undo()
+    assert np.array_equal(again["v_c"], measured["v_c"])
+    v0 = np.array(plans)[:, 1]
+    assert np.allclose(v0, np.asarray(measured["v"])[::50], rtol=0, atol=1e-12)
+    noisy = {**PLANNED, "simulation.duration": 0.5, "sensor.kind": "encoders", "sensor.encoders.ticks_per_rev": 1024,
+             "sensor.encoders.tick_noise": 0.45, "sensor.seed": 2894456500, "observer.kind": "none"}
+    failures = {speeds: nftsm.simulate("paper-sine", {**noisy, "kinematic.nmpc.initial_speeds": speeds}).provenance["planner"]["failures"]
+                for speeds in ("measured", "commanded")}
+    assert failures["commanded"] == 0 and failures["measured"] >= 3, failures  # of 11 plans (4 here)
 
 
 @pytest.mark.slow

@@ -498,6 +498,9 @@ class NmpcSettings(LawSettings):
     period: float = Field(0.05, description="Interval length h (s), > 0, and the time between plans (20 Hz by default); "
                                             "a whole number of simulation.sample_time.")
     solver: Literal["sqp", "ipopt"] = Field(DEFAULT_SOLVER, description="CasADi's sqpmethod with qrqp, or IPOPT.")
+    initial_speeds: Literal["commanded", "measured"] = Field(
+        "commanded", description="The speeds a plan starts from: 'commanded', the speeds the previous plan commands at "
+        "its time (the speed loop's reference, continuous from plan to plan), or 'measured'.")
     position: float = Field(NmpcWeights.position, description="q_p on the squared position error, >= 0.")
     heading: float = Field(NmpcWeights.heading, description="q_theta on 2(1 - cos(theta - theta_r)), >= 0.")
     speed: float = Field(NmpcWeights.speed, description="q_v on (v - v_r)^2, >= 0.")
@@ -572,7 +575,16 @@ def lower_nmpc(settings: NmpcSettings, scenario) -> list[float]:
 
 class NmpcPlanner:
     """The NMPC as a planned tracker (:class:`nftsm.control.tracking.Planner`): every ``period``, a
-    :class:`UnicycleNmpc` solve from the measured pose and speeds along the scenario's reference.
+    :class:`UnicycleNmpc` solve from the measured pose along the scenario's reference.
+
+    The speeds a plan starts from are, by ``initial_speeds``, those the previous plan commands at
+    its time (``"commanded"``, the default) or the measured ones (``"measured"``). The
+    commanded speeds are the speed loop's reference, as for the other trackers, which read only
+    the pose: the plan's command is then continuous from plan to plan, and a speed measurement's
+    noise stays with the speed loop. From the measured speeds, each plan starts wherever the
+    measurement is: on the ``encoders`` family of the paper league (1024-4096 ticks differenced
+    at 1 kHz; one tick of 1024 in 1 ms is 3.07 m/s of forward speed for the paper's robot, r =
+    1 m) many solves then failed (77 of the 101 plans of one 5 s run), some taking seconds each.
 
     Parameters
     ----------
@@ -586,18 +598,30 @@ class NmpcPlanner:
         self.solver = UnicycleNmpc(settings.horizon, settings.period, settings.weights(), settings.bounds(), settings.solver)
         self._sample = _reference_sampler(scenario)
         self._offsets = settings.period * np.arange(settings.horizon + 1)
-        self.failures = 0
+        self._first = lower_nmpc(settings, scenario)
+        self.reset()
 
     def reset(self) -> None:
         self.solver.reset()
         self.failures = 0
+        self._block = list(self._first)
+
+    def commanded(self, t: float) -> tuple[float, float]:
+        """The speeds the last plan (before the first, the block of :func:`lower_nmpc`) commands at
+        ``t``, as :func:`nmpc_tracker` computes them."""
+        t0, v0, w0, a, alpha = self._block
+        tau = t - t0
+        return v0 + a * tau, w0 + alpha * tau
 
     def plan(self, t: float, pose, speeds) -> list[float]:
-        state = np.concatenate((np.asarray(pose, dtype=float), np.asarray(speeds, dtype=float)))
+        """The block of a plan at ``t`` from ``pose`` and, by ``initial_speeds``, the commanded or the measured ``speeds``."""
+        start = self.commanded(float(t)) if self.settings.initial_speeds == "commanded" else speeds
+        state = np.concatenate((np.asarray(pose, dtype=float), np.asarray(start, dtype=float)))
         references = np.array([self._sample(t + offset)[:REFERENCE_FIELDS] for offset in self._offsets])
         command = self.solver.solve(t, state, references)
         self.failures += not command.success
-        return [float(t), float(state[3]), float(state[4]), command.a, command.alpha]
+        self._block = [float(t), float(state[3]), float(state[4]), command.a, command.alpha]
+        return list(self._block)
 
     def timing(self) -> dict[str, float]:
         """:meth:`UnicycleNmpc.timing`, with ``failures``: the solves its solver did not report converged."""
