@@ -31,8 +31,9 @@ so the first ``k`` runs of a family of ``n > k`` runs are those of a family of `
     4096 ticks per revolution, Gaussian tick noise with a standard deviation uniform in
     [0, 0.5] tick, the odometry's wheel radius off by a relative error uniform in [-1 %, 1 %], the
     speeds by backward differences (``observer.kind = "none"``), a drawn ``sensor.seed``;
-    initial errors as ``nominal``. A sensed run steps through a Python loop, so a spec may judge
-    this family with fewer runs or a shorter duration (``[judging.per_family.encoders]``).
+    initial errors as ``nominal``. Sensed runs run one by one (the compiled sensed loop, not the
+    parallel batch), so a spec may judge this family with fewer runs or a shorter duration
+    (``[judging.per_family.encoders]``).
 ``external_pose``
     Sampled control, ``sensor.kind = "external_pose"``: fixes at 10, 20, 25 or 50 Hz with a
     latency of 0-100 ms (whole milliseconds), position noise uniform in [0, 1 cm] and heading
@@ -66,7 +67,7 @@ class Family:
         Adding a family never changes another's draws.
     description : str
     sensed : bool
-        Its runs read sensor kinds (slow: a Python loop per run).
+        Its runs read sensor kinds (run one by one, not in the parallel batch).
     draw_one : callable
         ``draw_one(base, rng) -> dict``: one run's dotted-key overrides.
     """
