@@ -193,6 +193,11 @@ def _solver_options(solver: str, options: dict | None) -> tuple[str, dict]:
     return plugin, {**base, **(options or {})}
 
 
+PROBLEMS_KEPT = 16
+"""Built problems kept for reuse (the newest): a league's runs of one entrant's settings build theirs once."""
+_PROBLEMS: dict[tuple, tuple] = {}
+
+
 @dataclass
 class _WarmStart:
     t: float
@@ -253,14 +258,21 @@ class UnicycleNmpc:
             raise ValueError(f"solver must be one of {', '.join(map(repr, SOLVERS))}; got {solver!r}")
         self.solver = solver
         self._casadi = _import_casadi()
-        self._build(options)
+        key = (self.horizon, self.step, self.weights, self.bounds, self.solver, repr(sorted((options or {}).items())))
+        problem = _PROBLEMS.pop(key, None) or self._build(options)
+        _PROBLEMS[key] = problem  # the newest last
+        while len(_PROBLEMS) > PROBLEMS_KEPT:
+            _PROBLEMS.pop(next(iter(_PROBLEMS)))
+        self._rk4, self._nlp, self._lbx, self._ubx = problem
+        self._n_x = self._lbx.size
         self._warm: _WarmStart | None = None
         self._times: list[float] = []
         self._iterations: list[int] = []
 
     # -- problem --------------------------------------------------------------------------------
 
-    def _build(self, options):
+    def _build(self, options) -> tuple:
+        """The problem's CasADi functions and bounds: ``(rk4, nlp, lbx, ubx)``."""
         ca = self._casadi
         n, h = self.horizon, self.step
         w = self.weights
@@ -274,7 +286,7 @@ class UnicycleNmpc:
         k2 = rate(s + 0.5 * h * k1, u)
         k3 = rate(s + 0.5 * h * k2, u)
         k4 = rate(s + h * k3, u)
-        self._rk4 = ca.Function("rk4", [s, u], [s + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)])
+        rk4 = ca.Function("rk4", [s, u], [s + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)])
 
         # variables interleaved s_0, u_0, s_1, u_1, ..., s_N (the stage structure of the OCP)
         nodes = [ca.SX.sym(f"s{k}", STATES) for k in range(n + 1)]
@@ -302,17 +314,16 @@ class UnicycleNmpc:
             last = uk
         constraints = [nodes[0] - state0]
         for k in range(n):
-            constraints.append(nodes[k + 1] - self._rk4(nodes[k], controls[k]))  # gap closing, x_{k+1} - F(x_k, u_k) as fatrop detects it
+            constraints.append(nodes[k + 1] - rk4(nodes[k], controls[k]))  # gap closing, x_{k+1} - F(x_k, u_k) as fatrop detects it
         problem = {"x": ca.vertcat(*variables), "p": ca.vertcat(state0, previous, ca.vec(references)),
                    "f": cost, "g": ca.vertcat(*constraints)}
         plugin, opts = _solver_options(self.solver, options)
-        self._nlp = ca.nlpsol("unicycle_nmpc", plugin, problem, opts)
-        self._n_x = (n + 1) * STATES + n * INPUTS
-        self._n_g = (n + 1) * STATES
+        nlp = ca.nlpsol("unicycle_nmpc", plugin, problem, opts)
+        n_x = (n + 1) * STATES + n * INPUTS
 
         b = self.bounds
-        lbx = np.full(self._n_x, -np.inf)
-        ubx = np.full(self._n_x, np.inf)
+        lbx = np.full(n_x, -np.inf)
+        ubx = np.full(n_x, np.inf)
         stride = STATES + INPUTS
         for k in range(n + 1):
             base = k * stride
@@ -322,28 +333,17 @@ class UnicycleNmpc:
             if k < n:
                 lbx[base + 5], ubx[base + 5] = -b.a_max, b.a_max
                 lbx[base + 6], ubx[base + 6] = -b.alpha_max, b.alpha_max
-        self._lbx, self._ubx = lbx, ubx
+        return rk4, nlp, lbx, ubx
 
     def _split(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The nodes ``(N + 1, 5)`` and inputs ``(N, 2)`` of a vector of the interleaved variables."""
         n = self.horizon
-        stride = STATES + INPUTS
-        states = np.empty((n + 1, STATES))
-        inputs = np.empty((n, INPUTS))
-        for k in range(n + 1):
-            states[k] = x[k * stride:k * stride + STATES]
-            if k < n:
-                inputs[k] = x[k * stride + STATES:(k + 1) * stride]
-        return states, inputs
+        stages = x[:n * (STATES + INPUTS)].reshape(n, STATES + INPUTS)
+        return np.vstack((stages[:, :STATES], x[None, n * (STATES + INPUTS):])), stages[:, STATES:].copy()
 
     def _join(self, states: np.ndarray, inputs: np.ndarray) -> np.ndarray:
-        n = self.horizon
-        stride = STATES + INPUTS
-        x = np.empty(self._n_x)
-        for k in range(n + 1):
-            x[k * stride:k * stride + STATES] = states[k]
-            if k < n:
-                x[k * stride + STATES:(k + 1) * stride] = inputs[k]
-        return x
+        """The interleaved variables of nodes and inputs (:meth:`_split`'s inverse)."""
+        return np.concatenate((np.hstack((states[:-1], inputs)).ravel(), states[-1]))
 
     def _initial_guess(self, t: float, state: np.ndarray):
         n = self.horizon
