@@ -15,13 +15,13 @@ from nftsm.sensing.sensors import (
     POSE_X,
     CompiledSensor,
     RobotGeometry,
-    SensorSettings,
     SensorSuite,
     register_sensor,
 )
 from nftsm.sensing.sensors.external_pose import ExternalPoseSettings
 from nftsm.simulation import sensed
 from nftsm.simulation.sensed import compiled_loop_runs, simulate_sensed
+from test_sensors import ExactRate, ExactRateModel
 
 ENCODERS = {"sensor.kind": "encoders", "sensor.encoders.ticks_per_rev": 2048, "sensor.encoders.tick_noise": 0.3,
             "sensor.encoders.radius_error": 0.005, "sensor.encoders.axle_error": -0.004, "sensor.seed": 7}
@@ -80,31 +80,30 @@ def test_a_planned_run_is_the_python_loop_bit_for_bit_with_and_without_sensors(m
         assert compiled.provenance["planner"]["calls"] == python.provenance["planner"]["calls"] == 13  # t = 0, 0.05, .., 0.6
 
 
+def errors_of_both_loops(scenario, monkeypatch, error):
+    """The ``error`` that the compiled loop and the Python loop raise on ``scenario``."""
+    raised = []
+    for compiled in (True, False):
+        with monkeypatch.context() as patch:
+            patch.setattr(sensed, "compiled_loop_runs", lambda scenario, compiled=compiled: compiled)
+            with pytest.raises(error) as caught:
+                simulate_sensed(scenario)
+        raised.append(caught.value)
+    return raised
+
+
 def test_a_run_that_leaves_the_state_bound_stops_as_the_python_loop_does(monkeypatch):
     for bound in (0.5, 2.0):  # 0.5: the initial speed is beyond it already; 2.0: x passes it in a plant step at t = 2.069 s
         scenario = nftsm.load_scenario("paper-sine", {**SHORT, **ENCODERS, "simulation.duration": 3.0, "simulation.state_bound": bound})
-        errors = []
-        for compiled in (True, False):
-            with monkeypatch.context() as patch:
-                patch.setattr(sensed, "compiled_loop_runs", lambda scenario, compiled=compiled: compiled)
-                with pytest.raises(SimulationDiverged) as caught:
-                    simulate_sensed(scenario)
-            errors.append(caught.value)
-        compiled, python = errors
+        compiled, python = errors_of_both_loops(scenario, monkeypatch, SimulationDiverged)
         assert str(compiled) == str(python) and compiled.time == python.time
         assert np.array_equal(compiled.state, python.state, equal_nan=True)
 
 
 def test_a_singular_law_stops_the_compiled_loop_with_the_python_loops_error(monkeypatch):
     scenario = nftsm.load_scenario("paper-sine", {**SHORT, **ENCODERS, "controller.kind": "tsm"})
-    messages = []
-    for compiled in (True, False):
-        with monkeypatch.context() as patch:
-            patch.setattr(sensed, "compiled_loop_runs", lambda scenario, compiled=compiled: compiled)
-            with pytest.raises(SingularControl) as caught:
-                simulate_sensed(scenario)
-        messages.append(str(caught.value))
-    assert messages[0] == messages[1] and "tsm singularity" in messages[0]
+    compiled, python = errors_of_both_loops(scenario, monkeypatch, SingularControl)
+    assert str(compiled) == str(python) and "tsm singularity" in str(compiled)
 
 
 def test_fixes_in_flight_arrive_in_order_each_at_the_first_sample_after_its_latency():
@@ -126,37 +125,17 @@ def test_fixes_in_flight_arrive_in_order_each_at_the_first_sample_after_its_late
     assert stamps.size == int((2000 * sample_time - latency) * rate) + 1
 
 
-class CountsSettings(SensorSettings):
-    pass
-
-
-class CountsModel:
-    """A gyro that reads the sample index: no compiled form."""
-
-    def __init__(self, settings, robot, sample_time, rng):
-        pass
-
-    def reset(self, truth):
-        pass
-
-    def step(self, t, dt, truth):
-        pass
-
-    def read(self, k, t, truth, raw):
-        raw[GYRO] = float(truth[4])
-
-
 def test_a_kind_without_a_compiled_form_keeps_the_python_loop_and_a_compiled_kind_needs_compiled_functions():
-    register_sensor("python_gyro_for_test", CountsSettings, (GYRO,), CountsModel, replace=True)
-    scenario = nftsm.load_scenario("paper-sine", {**SHORT, "sensor.kind": ["encoders", "python_gyro_for_test"]})
+    register_sensor("exact_rate_for_test", ExactRate, (GYRO,), ExactRateModel, replace=True)  # a Python model only
+    scenario = nftsm.load_scenario("paper-sine", {**SHORT, "sensor.kind": ["encoders", "exact_rate_for_test"]})
     assert not compiled_loop_runs(scenario)
     result = simulate_sensed(scenario)
     assert np.all(np.isfinite(result["x_e"]))
     assert compiled_loop_runs(nftsm.load_scenario("paper-sine", {**SHORT, **ENCODERS}))
     assert not compiled_loop_runs(nftsm.load_scenario("paper-sine", {**SHORT, **ENCODERS, "actuator.interface": "velocity"}))
     with pytest.raises(RegistrationError, match="give its model, its compiled form"):
-        register_sensor("neither_for_test", CountsSettings, (GYRO,))
+        register_sensor("neither_for_test", ExactRate, (GYRO,))
     plain = CompiledSensor(lambda settings, robot, sample_time: [1, 0, 0], lambda b, s, t: None, lambda b, s, d, t: None,
                            lambda b, s, k, t, truth, raw, noise: None)
     with pytest.raises(RegistrationError, match=r"compiled.reset must be a numba-compiled function"):
-        register_sensor("plain_for_test", CountsSettings, (GYRO,), compiled=plain)
+        register_sensor("plain_for_test", ExactRate, (GYRO,), compiled=plain)
