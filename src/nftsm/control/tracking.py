@@ -42,9 +42,10 @@ A tracker may plan at its own rate in Python (the NMPC of :mod:`nftsm.control.tr
 which calls CasADi): its :class:`Planning` gives the period of its plans and builds a
 :class:`Planner`. Every ``period`` the :class:`~nftsm.Controller` passes the measured pose and
 speeds to :meth:`Planner.plan`, which returns the tracker's new block, and the compiled command
-reads the plan from it until the next one. A scenario with a planned tracker runs in the sampled
-loop of :mod:`nftsm.simulation.loop` (``simulation.control = "sampled"``, the period a whole
-number of samples), where the Controller is; the compiled kernel alone cannot call Python.
+reads the plan from it until the next one. A scenario with a planned tracker runs through
+:func:`nftsm.simulation.sensed.simulate_sensed` (``simulation.control = "sampled"``, the period a
+whole number of samples), where the Controller is: in compiled code between two plans, in Python
+at each (the compiled batch kernel cannot call Python).
 """
 
 from __future__ import annotations
