@@ -498,6 +498,9 @@ class Estimation:
         The estimation's block (read only).
     state : numpy.ndarray
         The estimation's state.
+    addresses : numpy.ndarray
+        The addresses of the observer's C callbacks ``(reset, update)``, for compiled callers
+        (:func:`estimation_update_at`).
     """
 
     def __init__(self, kinds, sensor_tables, observer_kind: str, observer_settings, r: float, R: float, initial_pose,
@@ -545,17 +548,17 @@ class Estimation:
         self.block = np.concatenate((np.array([float(fields[name]) for name, _ in BLOCK_FIELDS]), self.observer.block(settings)))
         self.state = np.zeros(end)
         self._callbacks = callbacks(self.observer)  # kept alive: the compiled step calls them by address
-        self._addresses = np.array([callback.address for callback in self._callbacks], dtype=np.int64)
+        self.addresses = np.array([callback.address for callback in self._callbacks], dtype=np.int64)
         self.reset()
 
     def reset(self) -> None:
         """Back to t = 0: odometry at the initial pose, speeds zero, no reading yet."""
-        estimation_reset_at(self._addresses, self.block, self.state)
+        estimation_reset_at(self.addresses, self.block, self.state)
 
     def initial_state(self) -> np.ndarray:
         """The state after :meth:`reset` (a new array; this estimation's state is not touched)."""
         state = np.zeros_like(self.state)
-        estimation_reset_at(self._addresses, self.block, state)
+        estimation_reset_at(self.addresses, self.block, state)
         return state
 
     @property
@@ -593,7 +596,7 @@ class Estimation:
         if values.shape != (len(RAW_FIELDS),):
             raise ScenarioError(f"Estimation.update: raw must be {len(RAW_FIELDS)} numbers ({', '.join(RAW_FIELDS)}); got {raw!r}")
         t = float(t)
-        status = estimation_update_at(self._addresses, t, values, self.block, self.state)
+        status = estimation_update_at(self.addresses, t, values, self.block, self.state)
         if status != STATUS_OK:
             raise self.refusal(status, t, values)
         return self.state[S_X:S_THETA + 1].copy(), self.state[S_V:S_W + 1].copy()

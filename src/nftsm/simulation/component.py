@@ -21,6 +21,7 @@ from __future__ import annotations
 import ctypes
 import math
 from collections.abc import Iterator, Mapping
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -361,8 +362,13 @@ class Controller:
         except (TypeError, ValueError, TypingError):  # TypingError: arguments numba cannot take as numbers
             raise self._bad_input(t, pose, speeds) from None
         if event != 0.0:
-            self._singular(t)
+            raise self.singularity(t)
         return np.array((out1, out2))
+
+    def arrays(self) -> ControllerArrays:
+        """The arrays this controller keeps (:class:`ControllerArrays`), for a compiled loop that steps it."""
+        return ControllerArrays(self._addresses, self._params, self._work, self._queue, self._output, self._record_rate,
+                                self._record, self._state_span, self._plan_every if self.planner is not None else 0)
 
     def plan(self, t: float, pose, speeds) -> None:
         """Let a planned tracker's planner plan on ``pose`` and ``speeds`` if this sample is one of its
@@ -404,10 +410,57 @@ class Controller:
                 )
         return ScenarioError(f"Controller.step: t must be a number (s); got t={t!r}")
 
-    def _singular(self, t):
+    def singularity(self, t: float) -> SingularControl:
+        """The error of the law's singularity met at ``t``, with the controller's state."""
         names = state_names(self.scenario)[self._dim:]
         controller = self.scenario.controller
-        raise SingularControl(controller.law.singularity_message(controller.settings), float(t), self.state, names)
+        return SingularControl(controller.law.singularity_message(controller.settings), float(t), self.state, names)
+
+
+@dataclass(frozen=True)
+class ControllerArrays:
+    """The arrays a :class:`Controller` keeps, for a compiled loop that steps it
+    (:mod:`nftsm.kernel.sensed_loop`): stepping them steps the Controller.
+
+    Attributes
+    ----------
+    addresses : numpy.ndarray
+        The addresses of the run's functions (:func:`nftsm.kernel.kinds.loop_addresses`).
+    params : numpy.ndarray
+        The parameter vector (a planner writes its plan into the tracker's block of it).
+    work : numpy.ndarray
+        Memory, state, rate and signals (:func:`nftsm.kernel.component.work_layout`).
+    queue : numpy.ndarray
+        The delayed commands.
+    output : int
+        The output code (:data:`nftsm.kernel.component.OUTPUT_CODES`).
+    record_rate, record : numpy.ndarray
+        Buffers of :meth:`Controller.record`.
+    state : slice
+        Where the controller's own state lies in ``work``.
+    plan_every : int
+        Samples between a planner's plans (0: no planner).
+    """
+
+    addresses: np.ndarray
+    params: np.ndarray
+    work: np.ndarray
+    queue: np.ndarray
+    output: int
+    record_rate: np.ndarray
+    record: np.ndarray
+    state: slice
+    plan_every: int
+
+
+@dataclass(frozen=True)
+class PlantArrays:
+    """The arrays a :class:`Plant` integrates with, for a compiled loop: its parameter vector, the
+    RK4 stages and a signals buffer."""
+
+    params: np.ndarray
+    stages: np.ndarray
+    scratch: np.ndarray
 
 
 def plant_diverged(state: np.ndarray, t: float, bound: float, names) -> SimulationDiverged:
@@ -535,6 +588,10 @@ class Plant:
         if taken < steps or not np.all(np.isfinite(array)) or np.max(np.abs(array)) > bound:
             raise plant_diverged(array, float(t) + taken * self.dt, bound, self.state_names)
         return array
+
+    def arrays(self) -> PlantArrays:
+        """The arrays this plant integrates with (:class:`PlantArrays`), for a compiled loop."""
+        return PlantArrays(self._params, self._stages, self._scratch)
 
     def measure(self, state) -> tuple[np.ndarray, np.ndarray]:
         """The pose and speeds a sensor would read from a plant state (no noise; the controller adds it).

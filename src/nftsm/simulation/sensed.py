@@ -224,7 +224,7 @@ class CompiledLoop:
         self.truth = np.zeros(5)
         self.info = np.zeros(K.INFO_LENGTH)
         estimation = controller.estimation
-        self.estimation = estimation._addresses if estimation is not None else np.zeros(2, dtype=np.int64)
+        self.estimation = estimation.addresses if estimation is not None else np.zeros(2, dtype=np.int64)
         self.estimation_block = estimation.block if estimation is not None else np.zeros(1)
         self.estimation_state = estimation.state if estimation is not None else np.zeros(1)
 
@@ -257,22 +257,22 @@ class CompiledLoop:
         controller.reset()
         noise, cursors = self._noise(n_samples)
         state = plant.reset()
-        span = controller._state_span
+        held, integrated = controller.arrays(), plant.arrays()
+        span = held.state
         arrays = (self.sensors, self.spans, self.blocks, self.states, noise, cursors, self.estimation, self.estimation_block,
-                  self.estimation_state, state, plant._params)
-        status = K.loop_start(*arrays, controller._work, span.start, span.stop, self.truth, self.raw, self.info)
-        planner = controller.planner
-        every = controller._plan_every if planner is not None else n_samples + 1
+                  self.estimation_state, state, integrated.params)
+        status = K.loop_start(*arrays, held.work, span.start, span.stop, self.truth, self.raw, self.info)
+        every = held.plan_every or n_samples + 1
         k = 0
         while status == K.STATUS_OK:
-            if planner is not None:
+            if held.plan_every:
                 pose, speeds = self._measured()
                 controller.plan(k * self.sample_time, pose, speeds)
             stop = min(k + every, n_samples + 1)
-            status = K.run_samples(k, stop, n_samples, self.sample_time, self.steps_per_sample, controller._addresses,
-                                   *arrays, plant._stages, plant._scratch, controller._params, controller._work,
-                                   controller._queue, controller._output, span.start, span.stop, controller._record_rate,
-                                   controller._record, self.truth, self.raw, trace, weights, errors, commands, self.info)
+            status = K.run_samples(k, stop, n_samples, self.sample_time, self.steps_per_sample, held.addresses, *arrays,
+                                   integrated.stages, integrated.scratch, held.params, held.work, held.queue, held.output,
+                                   span.start, span.stop, held.record_rate, held.record, self.truth, self.raw, trace, weights,
+                                   errors, commands, self.info)
             if stop > n_samples:
                 break
             k = stop
@@ -294,7 +294,7 @@ class CompiledLoop:
             raise plant_diverged(state, float(self.info[K.I_TIME]), bound, self.plant.state_names)
         t = int(self.info[K.I_SAMPLE]) * self.sample_time
         if status == K.STATUS_SINGULAR:
-            controller._singular(t)
+            raise controller.singularity(t)
         if status == K.STATUS_ESTIMATION:
             raise controller.estimation.refusal(int(self.info[K.I_DETAIL]), t, self.raw)
         check_bounded(t, np.concatenate([state, controller.state]), bound, state_names(scenario))
