@@ -403,6 +403,29 @@ def test_judging_on_dask_workers_gives_the_same_summary(tiny_league, tmp_path, m
 
 
 @pytest.mark.slow
+def test_judging_on_an_existing_dask_scheduler_gives_the_same_summary(tiny_league, tmp_path, monkeypatch):
+    distributed = pytest.importorskip("distributed")
+    reference, _, _ = tiny_league
+    monkeypatch.setattr(runner, "step_cost", lambda scenario: StepCost(12.5, 12.5))
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=True, host="127.0.0.1",
+                                  scheduler_kwargs={"dashboard": False, "dashboard_address": "127.0.0.1:0"}) as cluster:
+        runner.run_league(TINY, tmp_path / "tiny", progress=False, scheduler=cluster.scheduler_address, command=COMMAND)
+    for name in ("summary.csv", "table.md"):
+        assert (tmp_path / "tiny" / name).read_text() == (reference / name).read_text(), name
+
+
+def test_workers_and_a_scheduler_together_or_bad_are_refused_before_any_run(tmp_path):
+    pytest.importorskip("distributed")
+    with pytest.raises(LeagueError, match=r"choose one of --workers \(a local Dask cluster\) and --scheduler"):
+        runner.run_league(TINY, tmp_path / "x", workers=2, scheduler="tcp://127.0.0.1:1", progress=False)
+    with pytest.raises(LeagueError, match=r"workers must be an integer >= 1 .* got workers=0"):
+        runner.run_league(TINY, tmp_path / "x", workers=0, progress=False)
+    with pytest.raises(LeagueError, match=r"scheduler must be a Dask scheduler address .* got scheduler=''"):
+        runner.run_league(TINY, tmp_path / "x", scheduler="", progress=False)
+    assert not (tmp_path / "x").exists() and not runner.partial_folder(tmp_path / "x").exists()
+
+
+@pytest.mark.slow
 def test_cli_runs_a_league_file_and_refuses_to_overwrite_without_the_flag(tmp_path, monkeypatch):
     import tomli_w
 

@@ -22,8 +22,9 @@ from nftsm.cli.boundary import UserError
 @click.option("--overwrite", is_flag=True, help="Replace the output of an earlier nftsm league in --out.")
 @click.option("--no-resume", is_flag=True, help="Discard the finished parts of an interrupted league in OUT.partial/ and start again.")
 @click.option("--workers", type=click.IntRange(min=1), default=None, help="Judge on a local Dask cluster of N worker processes.")
+@click.option("--scheduler", metavar="ADDRESS", default=None, help="Judge on an existing Dask cluster (e.g. tcp://127.0.0.1:8786).")
 @click.option("--quiet", is_flag=True, help="No progress bars and no printed table.")
-def league(spec, out, overwrite, no_resume, workers, quiet):
+def league(spec, out, overwrite, no_resume, workers, scheduler, quiet):
     """Run the league SPEC (a shipped name such as quick-league, or a league TOML file) into --out.
 
     Every entrant is tuned with the same trials, objective, constraints and training
@@ -38,8 +39,8 @@ def league(spec, out, overwrite, no_resume, workers, quiet):
     arguments = sys.argv[1:]
     command = "nftsm " + shlex.join(arguments) if "league" in arguments else f"nftsm league {spec} --out {out}"
     try:
-        outcome = run_league(spec, out, resume=not no_resume, overwrite=overwrite, workers=workers, progress=not quiet,
-                             command=command)
+        outcome = run_league(spec, out, resume=not no_resume, overwrite=overwrite, workers=workers, scheduler=scheduler,
+                             progress=not quiet, command=command)
     except KeyboardInterrupt:
         click.echo(f"interrupted: the finished parts are kept in {partial_folder(out)}; run the same command to resume", err=True)
         raise SystemExit(130) from None

@@ -37,6 +37,7 @@ import numpy as np
 from nftsm.errors import LeagueError
 from nftsm.files import write_atomic
 from nftsm.folders import FolderLock, check_output_target, remove_leftovers, staged_folder
+from nftsm.studies.cluster import check_workers_or_scheduler, dask_client
 from nftsm.studies.league.compute import step_cost
 from nftsm.studies.league.families import get_family
 from nftsm.studies.league.seeds import check_disjoint, family_seed, training_seed
@@ -213,6 +214,7 @@ def run_league(
     resume: bool = True,
     overwrite: bool = False,
     workers: int | None = None,
+    scheduler: str | None = None,
     progress: bool = True,
     command: str | None = None,
 ) -> LeagueOutcome:
@@ -232,6 +234,10 @@ def run_league(
     workers : int, optional
         Judge the parts on a local Dask cluster of this many single-threaded worker processes
         (tuning runs in this process).
+    scheduler : str, optional
+        Judge the parts on the existing Dask cluster of this scheduler address (e.g.
+        ``tcp://10.0.0.2:8786``) instead; its workers need nftsm and the spec's scenario file.
+        Not with ``workers``.
     progress : bool
         Progress bars (tqdm, on stderr).
     command : str, optional
@@ -252,12 +258,7 @@ def run_league(
     started = time.perf_counter()
     load_start = os.getloadavg() if hasattr(os, "getloadavg") else None
     league = spec if isinstance(spec, League) else load_league(spec)
-    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
-        raise LeagueError(f"workers must be an integer >= 1 (or None: in this process); got workers={workers!r}")
-    if workers is not None:
-        from nftsm.studies.sweep.execute import _require_distributed
-
-        _require_distributed()
+    check_workers_or_scheduler(workers, scheduler, LeagueError)
     from nftsm.studies.sweep.store import check_pyarrow
 
     check_pyarrow()
@@ -268,8 +269,8 @@ def run_league(
     if partial.exists() and not partial.is_dir():
         raise LeagueError(f"{partial} is a file; the league stages its parts in that folder: move the file away")
     with FolderLock(partial / ".nftsm.lock", partial):
-        return _run_locked(league, out, partial, resume=resume, overwrite=overwrite, workers=workers, progress=progress,
-                           command=command, started=started, load_start=load_start)
+        return _run_locked(league, out, partial, resume=resume, overwrite=overwrite, workers=workers, scheduler=scheduler,
+                           progress=progress, command=command, started=started, load_start=load_start)
 
 
 def check_planners(league: League) -> None:
@@ -304,7 +305,7 @@ def _prepare_partial(league: League, partial: Path, resume: bool) -> None:
         write_atomic(marker, _json(identity))
 
 
-def _run_locked(league, out, partial, *, resume, overwrite, workers, progress, command, started, load_start) -> LeagueOutcome:
+def _run_locked(league, out, partial, *, resume, overwrite, workers, scheduler, progress, command, started, load_start) -> LeagueOutcome:
     _prepare_partial(league, partial, resume)
     seed, conditions = training_conditions(league)
     seeds = judging_seeds(league)
@@ -349,11 +350,11 @@ def _run_locked(league, out, partial, *, resume, overwrite, workers, progress, c
             done += 1
             bar.update(f"{entrant.name} on {family}")
 
-        if workers is None:
+        if workers is None and scheduler is None:
             for entrant, family, path in jobs:
                 finished(entrant, family, path, judge_part(league, entrant, family, tunings[entrant.index]["gains"]))
         else:
-            _judge_on_dask(league, jobs, tunings, finished, workers)
+            _judge_on_dask(league, jobs, tunings, finished, workers, scheduler)
     finally:
         bar.close()
     all_rows = [row for entrant in entrants for family in families for row in rows[(entrant.index, family)]]
@@ -369,20 +370,10 @@ def _dask_judge(league_source: dict, entrant_index: int, family: str, gains: dic
     return judge_part(league, league.entrants[entrant_index], family, gains)
 
 
-def _judge_on_dask(league, jobs, tunings, finished, workers) -> None:
-    import logging
-
-    from nftsm.studies.sweep.execute import _require_distributed
-
-    distributed = _require_distributed()
-    cluster = distributed.LocalCluster(
-        n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1", silence_logs=logging.ERROR,
-        scheduler_kwargs={"dashboard": False, "dashboard_address": "127.0.0.1:0"},
-    )
-    client = distributed.Client(cluster)
+def _judge_on_dask(league, jobs, tunings, finished, workers, scheduler) -> None:
     source = league.spec.model_dump(mode="json", exclude_none=True)
     source["scenario"] = _scenario_path_for_workers(league)
-    try:
+    with dask_client(workers, scheduler, LeagueError) as (distributed, client):
         futures = {}
         for entrant, family, path in jobs:
             future = client.submit(_dask_judge, source, entrant.index, family, tunings[entrant.index]["gains"], pure=False, retries=2)
@@ -391,9 +382,6 @@ def _judge_on_dask(league, jobs, tunings, finished, workers) -> None:
             entrant, family, path = futures.pop(future)
             finished(entrant, family, path, future.result())
             future.release()
-    finally:
-        client.close()
-        cluster.close()
 
 
 def _scenario_path_for_workers(league: League) -> str:

@@ -6,7 +6,6 @@ output folder, writes each as a part file when it finishes, and merges, summaris
 
 from __future__ import annotations
 
-import logging
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -19,6 +18,7 @@ from nftsm.errors import BudgetError, SweepError, SweepInterrupted
 from nftsm.files import write_atomic
 from nftsm.folders import FolderLock, remove_leftovers
 from nftsm.scenario.schema import ScenarioError
+from nftsm.studies.cluster import check_workers_or_scheduler, dask_client
 from nftsm.studies.sweep.chunks import METRIC_ALIASES, add_derived_metrics, plan_chunks, resolve_metric, run_chunk
 from nftsm.studies.sweep.plan import INDEX_COLUMNS, Plan, Sweep, build_plan, load_sweep
 from nftsm.studies.sweep.store import (
@@ -61,30 +61,8 @@ def _execute_in_process(jobs, task, on_done) -> None:
         on_done(chunk, task(base, overrides))
 
 
-def _require_distributed():
-    try:
-        import distributed
-    except ImportError:
-        raise SweepError("--workers and --scheduler need Dask: pip install 'nftsm[dask]' (dask[distributed])") from None
-    return distributed
-
-
 def _execute_dask(jobs, task, on_done, *, workers: int | None, scheduler: str | None, retries: int, plan_hash: str) -> None:
-    distributed = _require_distributed()
-    cluster = None
-    if scheduler is None:
-        cluster = distributed.LocalCluster(
-            n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1", silence_logs=logging.ERROR,
-            # no dashboard, and the scheduler's HTTP endpoints on a free loopback port (not 8787)
-            scheduler_kwargs={"dashboard": False, "dashboard_address": "127.0.0.1:0"},
-        )
-        client = distributed.Client(cluster)
-    else:
-        try:
-            client = distributed.Client(scheduler, timeout="10s")
-        except (OSError, TimeoutError) as error:
-            raise SweepError(f"cannot reach the Dask scheduler at {scheduler!r}: {error}") from None
-    try:
+    with dask_client(workers, scheduler, SweepError) as (distributed, client):
         futures = {}
         for chunk, base, overrides in jobs:
             future = client.submit(
@@ -95,10 +73,6 @@ def _execute_dask(jobs, task, on_done, *, workers: int | None, scheduler: str | 
             # forgotten once written: a held future keeps its rows in the worker's memory
             on_done(futures.pop(future), future.result())
             future.release()
-    finally:
-        client.close()
-        if cluster is not None:
-            cluster.close()
 
 
 @dataclass(frozen=True)
@@ -197,14 +171,9 @@ def run_sweep(
         sweep = load_sweep(sweep, base_overrides)
     elif base_overrides:
         raise SweepError("base_overrides apply when loading; pass them to load_sweep")
-    if workers is not None and scheduler is not None:
-        raise SweepError("choose one of --workers (a local Dask cluster) and --scheduler (an existing one)")
-    if workers is not None and workers < 1:
-        raise SweepError(f"workers must be >= 1; got {workers}")
+    check_workers_or_scheduler(workers, scheduler, SweepError)
     if chunk_size < 1:
         raise SweepError(f"chunk size must be >= 1; got {chunk_size}")
-    if workers is not None or scheduler is not None:
-        _require_distributed()
     if limit is not None and limit < 1:
         raise SweepError(f"limit must be >= 1; got {limit}")
     check_pyarrow()  # the merge writes Parquet; not imported until then (parts are numpy archives)
