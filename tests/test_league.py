@@ -63,6 +63,7 @@ def _spec(**changes):
     ({"tuning__constraints": ["max_abs_tau<2"]}, ["tuning.constraints", "'max_abs_tau<2'", "METRIC<=VALUE"]),
     ({"tuning__torque_rate_weight": -1.0}, ["tuning.torque_rate_weight", "torque_rate_weight=-1.0", ">= 0"]),
     ({"judging__runs": 1}, ["judging.runs", "runs=1", ">= 2"]),
+    ({"judging__untuned_runs": 1}, ["judging.untuned_runs", "untuned_runs=1", ">= 2"]),
     ({"judging__confidence": 1.5}, ["judging.confidence", "confidence=1.5", "(0, 1)"]),
     ({"judging__per_family": {"fog": {"runs": 3}}}, ["judging.per_family", "'fog'", "known families"]),
     ({"judging__per_family": {"nominal": {"duration": 0.0}}}, ["judging.per_family.nominal.duration", "duration=0.0", "> 0"]),
@@ -390,6 +391,28 @@ def test_an_entrant_may_use_a_law_registered_from_outside_the_package(monkeypatc
 
     keys = [p.key for p in search_params(league.entrants[0].scenario, league.entrants[0].spec.param_names, league.entrants[0].spec.ranges)]
     assert keys == ["controller.power_rate.k", "controller.power_rate.c"]
+
+
+def test_own_gains_run_the_first_untuned_runs_of_a_family_unless_the_entrant_tunes_nothing():
+    league = spec.load_league(_spec(judging__runs=5, judging__untuned_runs=2, entrant=[
+        TINY["entrant"][0], {"name": "fixed", "overrides": {"controller.kind": "pid"}}]))
+    calls = []
+
+    def fake(scenarios):
+        calls.append(len(scenarios))
+        return [{"itae_pose": 1.0, "chattering_tau1": 0.0, "chattering_tau2": 0.0, "diverged": False} for _ in scenarios]
+
+    tuned_rows = runner.judge_part(league, league.entrants[0], "mismatch", {}, simulate=fake)
+    fixed_rows = runner.judge_part(league, league.entrants[1], "mismatch", {}, simulate=fake)
+    assert calls == [7, 5]
+    by_variant = {v: [r for r in tuned_rows if r["variant"] == v] for v in ("tuned", "untuned")}
+    assert [r["run"] for r in by_variant["tuned"]] == [0, 1, 2, 3, 4]
+    assert [r["run"] for r in by_variant["untuned"]] == [0, 1]
+    # the same conditions as the tuned gains' first runs: paired, not new draws
+    assert [r["overrides"] for r in by_variant["untuned"]] == [r["overrides"] for r in by_variant["tuned"][:2]]
+    assert [(r["variant"], r["run"]) for r in fixed_rows] == [("untuned", run) for run in range(5)]
+    assert league.spec.judging.untuned_runs_of("mismatch") == 2
+    assert spec.load_league(_spec(judging__runs=3, judging__untuned_runs=10)).spec.judging.untuned_runs_of("nominal") == 3
 
 
 @pytest.mark.slow

@@ -106,10 +106,12 @@ def test_the_recorded_commands_are_the_trackers_own_functions():
             x_r, y_r, theta_r, v_r, w_r, _, _ = sampler(t, params)
             if scenario.kinematic.kind == "lqr":
                 x_e, y_e, theta_e = pose_error(x, y, theta, x_r, y_r, theta_r)
-                expected = lqr_command_diagonal(x_e, y_e, theta_e, v_r, w_r, 1.0, 4.0, 1.0, 1.0, 1.0, 0.05)
+                # the kernel's gain comes from the tracker's memory (remembered_gain), bit for bit the computed one
+                assert (result["v_c"][i], result["w_c"][i]) == lqr_command_diagonal(x_e, y_e, theta_e, v_r, w_r, 1.0, 4.0, 1.0,
+                                                                                    1.0, 1.0, 0.05)
             else:
                 expected = pure_pursuit_command(sampler, params, t, x, y, theta, 0.4, 1.0, 3.0 + 10.0, 0.01)[:2]
-            assert (result["v_c"][i], result["w_c"][i]) == pytest.approx(expected, rel=1e-12, abs=1e-12)
+                assert (result["v_c"][i], result["w_c"][i]) == pytest.approx(expected, rel=1e-12, abs=1e-12)
 
 
 @compiled_taking_functions

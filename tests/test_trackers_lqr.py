@@ -8,16 +8,21 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from scipy.linalg import solve_continuous_are
 
 from nftsm.control.trackers.lqr import (
+    LqrSettings,
     error_jacobians,
     linearisation_speed,
+    lower_lqr,
     lqr_command,
     lqr_command_diagonal,
     lqr_gain,
     lqr_weights,
     matrix_sign,
+    remembered_gain,
     solve_care,
 )
 from nftsm.dynamics.robot import pose_error_rate
@@ -158,3 +163,21 @@ def test_a_lateral_error_to_the_left_turns_the_robot_left():
 def test_bad_weights_are_refused_by_name(q, r, v_min, message):
     with pytest.raises(ValueError, match=message):
         lqr_weights(q, r, v_min)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.sampled_from(REFERENCES[:5]), min_size=1, max_size=30))
+def test_a_remembered_gain_is_the_computed_gain_bit_for_bit(keys):
+    """Any sequence of reference speeds, repeats and evictions included: the block's memory gives
+    what lqr_gain computes, and only a key it has not remembered is computed."""
+    weights = LqrSettings(q_x=10.0, q_y=40.0, q_theta=2.0, r_v=0.5, r_w=0.1)
+    block = np.asarray(lower_lqr(weights, None))
+    q, r = np.diag([10.0, 40.0, 2.0]), np.diag([0.5, 0.1])
+    for v_r, w_r in keys:
+        held = {(block[i], block[i + 1]) for i in range(7, block.size, 8)}
+        before = block.copy()
+        start = remembered_gain(v_r, w_r, block)
+        assert np.array_equal(block[start:start + 6], lqr_gain(v_r, w_r, q, r, 0.05).reshape(-1))
+        assert np.array_equal(block[:6], before[:6])  # the settings are never written
+        if (v_r, w_r) in held:
+            assert np.array_equal(block, before, equal_nan=True)

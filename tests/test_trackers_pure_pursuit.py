@@ -13,6 +13,7 @@ from hypothesis import strategies as st
 from nftsm.control.trackers.pure_pursuit import (
     along_track_error,
     carrot_time,
+    crossing_time,
     pure_pursuit_command,
     pure_pursuit_curvature,
     robot_frame_point,
@@ -33,6 +34,13 @@ def line(t, params):
 def circle(t, params):
     """The circle of radius speed / angular_speed from the origin, centre (0, radius): params = (speed, angular_speed)."""
     return circle_sample(t, params)
+
+
+@compiled
+def counted_circle(t, params):
+    """:func:`circle` of ``params[:2]``, counting its calls in ``params[2]``."""
+    params[2] += 1.0
+    return circle_sample(t, params[:2])
 
 
 def on_circle(radius: float, phase: float) -> tuple[float, float, float]:
@@ -155,3 +163,29 @@ def test_pure_pursuit_converges_onto_a_line_and_catches_its_timing():
         theta += dt / 6 * (k1[2] + 2 * k2[2] + 2 * k3[2] + k4[2])
         t += dt
     assert abs(y) < 1e-3 and abs(x - 0.5 * t) < 1e-3 and abs(theta) < 1e-3
+
+
+def test_the_crossing_is_found_to_rounding_in_a_few_samples_on_300_random_arcs():
+    """crossing_time's docstring: d(t_c) = L to 4 ulp of L, d(t_c) >= L, inside the bracket, and
+    on average 4 samples of the reference (at most 7) where bisection needs about 45."""
+    rng = np.random.default_rng(0)
+    counts = []
+    for _ in range(300):
+        speed, lookahead = rng.uniform(0.3, 2.0), rng.uniform(0.3, 1.5)
+        angular = rng.choice([-1.0, 1.0]) * min(rng.uniform(0.05, 0.5), 2.0 * speed / (lookahead + 0.3))  # 2 r > L
+        x, y = rng.uniform(-0.1, 0.1, 2)  # d(0) < 0.15 < L
+        params = np.array([speed, angular, 0.0])
+
+        def distance(t, arc=params[:2].copy(), x=x, y=y):
+            x_r, y_r, *_ = circle_sample(t, arc)
+            return math.hypot(x_r - x, y_r - y)
+
+        a = 0.0
+        while distance(a + 0.01) < lookahead:
+            a += 0.01
+        b = a + 0.01
+        t_c = crossing_time(counted_circle, params, a, b, distance(a), distance(b), x, y, lookahead)
+        counts.append(params[2])
+        assert a < t_c <= b
+        assert 0.0 <= distance(t_c) - lookahead <= 4 * np.finfo(float).eps * lookahead
+    assert np.mean(counts) < 5 and max(counts) <= 7

@@ -4,11 +4,16 @@ For each entrant of the league (default ``paper-league``), the first ``--compile
 ``nominal`` family and the first ``--sensed`` runs of the ``encoders`` family are simulated with
 :func:`nftsm.simulation.batch.simulate_metrics` (after one untimed run that compiles or loads
 the code) and timed. The projection multiplies those per-run costs by the spec's counts: ``trials
-x conditions`` tuning runs at the nominal cost, ``runs x 2`` judged runs (tuned and untuned) per
-family, the sensed families at the sensed cost. It leaves out the bootstrap and the writing of
-the outputs.
+x conditions`` tuning runs at the nominal cost, and per family the tuned gains' runs plus the
+untuned gains' (``[judging] untuned_runs_of``), the sensed families at the sensed cost. It leaves
+out the bootstrap and the writing of the outputs.
 
-    python tools/probes/league_projection.py [paper-league] [--compiled 16] [--sensed 2]
+The batch runs use every core of this process; the sensed runs, and every run of a planned
+tracker (the NMPC), run one by one on one core. With ``--workers W`` the judging of those is
+projected W times faster (``nftsm league --workers W`` judges W parts at once), the rest as in
+one process.
+
+    python tools/probes/league_projection.py [paper-league] [--compiled 16] [--sensed 2] [--workers 2]
 """
 
 from __future__ import annotations
@@ -26,6 +31,7 @@ def main() -> None:
     parser.add_argument("league", nargs="?", default="paper-league")
     parser.add_argument("--compiled", type=int, default=16, help="nominal runs timed per entrant")
     parser.add_argument("--sensed", type=int, default=2, help="encoders runs timed per entrant")
+    parser.add_argument("--workers", type=int, default=1, help="judging processes (nftsm league --workers)")
     options = parser.parse_args()
     warnings.simplefilter("ignore")
 
@@ -45,12 +51,18 @@ def main() -> None:
             start = time.perf_counter()
             simulate_metrics(scenarios)
             cost[family] = (time.perf_counter() - start) / len(scenarios)
-        judged = sum(spec.judging.runs_of(f) * 2 * cost["encoders" if f in SENSED else "nominal"] for f in families)
+        planned = entrant.scenario.kinematic.tracker.planning is not None
+        judged = 0.0
+        for f in families:
+            runs = spec.judging.runs_of(f) + (spec.judging.untuned_runs_of(f) if entrant.tuned else 0)
+            one_by_one = planned or f in SENSED
+            judged += runs * cost["encoders" if f in SENSED else "nominal"] / (options.workers if one_by_one else 1)
         seconds = spec.tuning.trials * spec.tuning.conditions * cost["nominal"] + judged
         total += seconds
         print(json.dumps({"entrant": entrant.name, "s_per_run": cost["nominal"], "s_per_sensed_run": cost["encoders"],
                           "projected_hours": round(seconds / 3600, 2)}), flush=True)
-    print(f"{options.league}: {total / 3600:.1f} h projected in one process")
+    where = "in one process" if options.workers == 1 else f"with --workers {options.workers}"
+    print(f"{options.league}: {total / 3600:.1f} h projected {where}")
 
 
 if __name__ == "__main__":

@@ -328,8 +328,14 @@ def lqr_command(x_e: float, y_e: float, theta_e: float, v_r: float, w_r: float, 
         ``(v_c, w_c)`` in m/s and rad/s.
     """
     k = lqr_gain(v_r, w_r, q, r, v_min)
-    v = v_r - (k[0, 0] * x_e + k[0, 1] * y_e + k[0, 2] * theta_e)
-    w = w_r - (k[1, 0] * x_e + k[1, 1] * y_e + k[1, 2] * theta_e)
+    return gain_command(x_e, y_e, theta_e, v_r, w_r, k[0, 0], k[0, 1], k[0, 2], k[1, 0], k[1, 1], k[1, 2])
+
+
+@compiled_allocating
+def gain_command(x_e, y_e, theta_e, v_r, w_r, k00, k01, k02, k10, k11, k12) -> tuple[float, float]:
+    r""":math:`(v, \omega) = (v_r, \omega_r) - K(x_e, y_e, \theta_e)` for the gain entries ``K[i, j] = kij``."""
+    v = v_r - (k00 * x_e + k01 * y_e + k02 * theta_e)
+    w = w_r - (k10 * x_e + k11 * y_e + k12 * theta_e)
     return v, w
 
 
@@ -421,18 +427,79 @@ class LqrSettings(LawSettings):
         return finite_positive(info.field_name, value)
 
 
+SETTINGS_LENGTH = 6
+"""The settings at the start of the tracker's block: ``(q_x, q_y, q_theta, r_v, r_w, v_min)``."""
+GAIN_MEMO = 4
+"""Gains the tracker's block remembers (:func:`remembered_gain`)."""
+MEMO_ENTRY = 8
+"""Floats per remembered gain: the key ``(v_r, w_r)`` and the six entries of ``K``."""
+
+
+@compiled_allocating
+def remembered_gain(v_r: float, w_r: float, block) -> int:
+    r"""Where in ``block`` the gain :func:`lqr_gain` of ``(v_r, w_r)`` starts: remembered, or computed and remembered.
+
+    The gain is a function of ``(v_r, w_r)`` and the weights alone, so a remembered gain is the
+    one :func:`lqr_gain` would compute, bit for bit. The tracker's central difference
+    (:mod:`nftsm.control.tracking`) evaluates the command at ``t``, ``t + h`` and ``t - h``
+    with ``h`` the sample time of a 1 kHz run, so most reference samples recur in the next two
+    samples' evaluations: a run computes about one gain per sample instead of three.
+
+    Parameters
+    ----------
+    v_r, w_r : float
+        The reference's speeds (m/s, rad/s): the key.
+    block : numpy.ndarray
+        The tracker's block (:func:`lower_lqr`): the settings, the slot the next new gain is
+        written to, then :data:`GAIN_MEMO` entries of :data:`MEMO_ENTRY` floats (keys NaN when
+        empty, so that no key matches). Written in place: each run owns its block.
+
+    Returns
+    -------
+    int
+        The index of ``K[0, 0]``; ``K`` follows row by row.
+    """
+    entries = (block.shape[0] - SETTINGS_LENGTH - 1) // MEMO_ENTRY
+    first = SETTINGS_LENGTH + 1
+    for i in range(entries):
+        start = first + i * MEMO_ENTRY
+        if block[start] == v_r and block[start + 1] == w_r:
+            return start + 2
+    q = np.zeros((3, 3))
+    q[0, 0] = block[0]
+    q[1, 1] = block[1]
+    q[2, 2] = block[2]
+    r = np.zeros((2, 2))
+    r[0, 0] = block[3]
+    r[1, 1] = block[4]
+    k = lqr_gain(v_r, w_r, q, r, block[5])
+    slot = int(block[SETTINGS_LENGTH])
+    block[SETTINGS_LENGTH] = float((slot + 1) % entries)
+    start = first + slot * MEMO_ENTRY
+    block[start] = v_r
+    block[start + 1] = w_r
+    for i in range(2):
+        for j in range(3):
+            block[start + 2 + 3 * i + j] = k[i, j]
+    return start + 2
+
+
 @compiled_taking_functions
 def lqr_tracker(sampler, params, t, x, y, theta, v, w, settings):
-    """:func:`lqr_command_diagonal` at the pose error (5) of the reference at ``t`` (a registry tracker)."""
+    """:func:`lqr_command_diagonal` at the pose error (5) of the reference at ``t`` (a registry
+    tracker), its gain remembered in its block (:func:`remembered_gain`)."""
     x_r, y_r, theta_r, v_r, w_r, _, _ = sampler(t, params)
     x_e, y_e, theta_e = pose_error(x, y, theta, x_r, y_r, theta_r)
-    return lqr_command_diagonal(x_e, y_e, theta_e, v_r, w_r, settings[0], settings[1], settings[2], settings[3], settings[4],
-                                settings[5])
+    i = remembered_gain(v_r, w_r, settings)
+    return gain_command(x_e, y_e, theta_e, v_r, w_r, settings[i], settings[i + 1], settings[i + 2], settings[i + 3],
+                        settings[i + 4], settings[i + 5])
 
 
 def lower_lqr(settings: LqrSettings, scenario) -> list[float]:
-    """The block ``(q_x, q_y, q_theta, r_v, r_w, v_min)``."""
-    return [settings.q_x, settings.q_y, settings.q_theta, settings.r_v, settings.r_w, settings.v_min]
+    """The block ``(q_x, q_y, q_theta, r_v, r_w, v_min)``, then the empty memory of :func:`remembered_gain`
+    (the next slot 0, every key NaN)."""
+    return [settings.q_x, settings.q_y, settings.q_theta, settings.r_v, settings.r_w, settings.v_min, 0.0,
+            *[math.nan] * (GAIN_MEMO * MEMO_ENTRY)]
 
 
 register_tracker("lqr", lqr_tracker, LqrSettings, lower=lower_lqr,

@@ -42,8 +42,9 @@ from nftsm.jit.compile import compiled
 compiled_taking_a_sampler = njit(error_model="numpy", _nrt=False)
 """``compiled`` without the disk cache, for functions that take the reference sampler (module docstring)."""
 
-BISECTIONS = 200
-"""Most bisection steps of the carrot search; it stops earlier when the bracket cannot shrink."""
+ROOT_STEPS = 200
+"""Most steps of the carrot's root search (:func:`crossing_time`); it stops earlier when the
+bracket cannot shrink or the distance equals the look-ahead to rounding."""
 
 
 @compiled
@@ -129,6 +130,48 @@ def _distance(sampler, params, t, x, y):
 
 
 @compiled_taking_a_sampler
+def crossing_time(sampler, params, a: float, b: float, d_a: float, d_b: float, x: float, y: float, lookahead: float) -> float:
+    r"""The time in ``(a, b]`` where the distance :math:`d(\tau)` from ``(x, y)`` to the reference
+    reaches ``lookahead``, given ``d_a`` :math:`= d(a) < L \le d(b) =` ``d_b``: a root of
+    :math:`f = d - L` to rounding.
+
+    The Illinois variant of regula falsi (M. Dowell and P. Jarratt, "A modified regula falsi
+    method for computing the root of an equation", BIT 11, 1971): the secant through the
+    bracket's ends, the value kept at an end that stays twice in a row halved, so that both ends
+    close in (order about 1.44 against bisection's 1 bit per step); a secant point outside the
+    open bracket is replaced by its midpoint. It keeps :math:`f(a) < 0 \le f(b)` and returns
+    ``b`` once the bracket cannot shrink (adjacent floats), :math:`|f(b)|` is within 4 units in
+    the last place of ``lookahead``, or after :data:`ROOT_STEPS` steps. On circular arcs with
+    0.01 s brackets it samples the reference 4 times on average and at most 7 (300 random arcs,
+    ``tests/test_trackers_pure_pursuit.py``), where bisection to machine precision takes about 45.
+    """
+    f_a = d_a - lookahead
+    f_b = d_b - lookahead
+    tolerance = 4.0 * 2.220446049250313e-16 * lookahead
+    kept = 0  # +1: b was kept in the last step, -1: a was
+    for _ in range(ROOT_STEPS):
+        if f_b <= tolerance:
+            break
+        m = b - f_b * (b - a) / (f_b - f_a)
+        if not (a < m < b):
+            m = 0.5 * (a + b)
+            if m <= a or m >= b:
+                break
+        f_m = _distance(sampler, params, m, x, y) - lookahead
+        if f_m >= 0.0:
+            b, f_b = m, f_m
+            if kept == -1:
+                f_a *= 0.5
+            kept = -1
+        else:
+            a, f_a = m, f_m
+            if kept == 1:
+                f_b *= 0.5
+            kept = 1
+    return b
+
+
+@compiled_taking_a_sampler
 def carrot_time(sampler, params, t: float, x: float, y: float, lookahead: float, t_max: float, step: float) -> tuple[float, float]:
     r"""The carrot's time on a timed reference: where the reference is ``lookahead`` from the robot.
 
@@ -139,9 +182,9 @@ def carrot_time(sampler, params, t: float, x: float, y: float, lookahead: float,
        minimum of :math:`d` after ``t``, to within one step). This is the pruning of the path
        to the point nearest the robot that Nav2's path handler does, limited to the future.
     2. *Carrot*: from :math:`t_n`, the first step over which :math:`d` reaches ``lookahead``;
-       that crossing is then bisected to machine precision (at most :data:`BISECTIONS` steps):
-       the carrot time :math:`t_c` has :math:`d(t_c) = L` up to rounding, and :math:`d < L` at
-       the samples before it.
+       that crossing is then located to rounding (:func:`crossing_time`): the carrot time
+       :math:`t_c` has :math:`d(t_c) = L` up to rounding, and :math:`d < L` at the samples
+       before it.
 
     If the reference is already ``lookahead`` or more away at :math:`t_n` (the robot is far off
     the path), the carrot is the nearest point itself, :math:`t_c = t_n` (as Nav2's
@@ -151,7 +194,7 @@ def carrot_time(sampler, params, t: float, x: float, y: float, lookahead: float,
 
     ``step`` must be short enough that :math:`d` does not cross ``lookahead`` twice within one
     step (e.g. a tenth of ``lookahead / max v_r``); the cost is one sample per step from ``t``
-    to :math:`t_c`, plus the bisection.
+    to :math:`t_c`, plus the root search.
 
     Parameters
     ----------
@@ -191,19 +234,14 @@ def carrot_time(sampler, params, t: float, x: float, y: float, lookahead: float,
     if d_near >= lookahead:
         return t_near, t_near
     a = t_near
+    d_a = d_near
     while a < t_max:
         b = min(a + step, t_max)
-        if _distance(sampler, params, b, x, y) >= lookahead:
-            for _ in range(BISECTIONS):
-                m = 0.5 * (a + b)
-                if m <= a or m >= b:
-                    break
-                if _distance(sampler, params, m, x, y) >= lookahead:
-                    b = m
-                else:
-                    a = m
-            return b, t_near
+        d_b = _distance(sampler, params, b, x, y)
+        if d_b >= lookahead:
+            return crossing_time(sampler, params, a, b, d_a, d_b, x, y, lookahead), t_near
         a = b
+        d_a = d_b
     return t_max, t_near
 
 

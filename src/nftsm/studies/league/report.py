@@ -116,8 +116,10 @@ def table_markdown(summary: Sequence[dict[str, Any]], tuning: dict[str, Any], sp
         runs = judging.runs_of(family)
         duration = judging.duration_of(family)
         extra = f", simulation.duration = {duration:g} s" if duration is not None else ""
+        own = judging.untuned_runs_of(family)
         for variant in VARIANTS:
-            lines += [f"## `{family}`, {variant} ({runs} runs{extra})", "", *markdown_table(family_table(summary, variant, family)), ""]
+            count = f"{runs} runs" if variant == "tuned" or own == runs else f"the first {own} runs of a tuned entrant, all {runs} of one that tunes nothing"
+            lines += [f"## `{family}`, {variant} ({count}{extra})", "", *markdown_table(family_table(summary, variant, family)), ""]
     return "\n".join(lines)
 
 

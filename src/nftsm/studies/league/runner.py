@@ -180,6 +180,10 @@ def judge_part(league: League, entrant: Entrant, family: str, gains: dict[str, f
                simulate: Callable | None = None) -> list[dict[str, Any]]:
     """The runs of one entrant on one family: its tuned gains (when it tunes any) and its own gains, one batch.
 
+    The tuned gains run every run of the family; the own gains of an entrant that tunes its
+    gains run the first ``[judging] untuned_runs`` of them (all of them for an entrant that
+    tunes nothing: they are its ranked runs).
+
     Returns
     -------
     list of dict
@@ -191,10 +195,11 @@ def judge_part(league: League, entrant: Entrant, family: str, gains: dict[str, f
     simulate = simulate or simulate_metrics
     runs = family_runs(league, family)
     seed = judging_seeds(league)[family]
-    variants = [("untuned", {})] + ([("tuned", gains)] if entrant.tuned else [])
+    own_runs = league.spec.judging.untuned_runs_of(family) if entrant.tuned else len(runs)
+    variants = [("untuned", {}, own_runs)] + ([("tuned", gains, len(runs))] if entrant.tuned else [])
     scenarios, labels = [], []
-    for variant, chosen in variants:
-        for run, overrides in enumerate(runs):
+    for variant, chosen, count in variants:
+        for run, overrides in enumerate(runs[:count]):
             scenarios.append(entrant.scenario.with_overrides({**overrides, **chosen}))
             labels.append((variant, run, overrides))
     weight = league.spec.tuning.torque_rate_weight

@@ -29,6 +29,7 @@ League file
     seed = 1                              # the judging seeds' root
     resamples = 2000                      # bootstrap resamples of each interval
     confidence = 0.95
+    untuned_runs = 10                     # optional: a tuned entrant's own gains on the first 10 runs only
     [judging.per_family.encoders]         # optional: fewer runs or a shorter run for one family
     runs = 10
     duration = 2.0
@@ -194,11 +195,19 @@ class JudgingSpec(SpecModel):
     resamples: int = Field(2000, description="Bootstrap resamples per interval, >= 100.")
     confidence: float = Field(0.95, description="Two-sided confidence of the intervals, in (0, 1).")
     per_family: dict[str, FamilyJudging] = Field(default_factory=dict, description="Family name -> its own runs or duration.")
+    untuned_runs: int | None = Field(
+        None, description="Runs per family of a tuned entrant's own gains: the first this many of the family's runs, >= 2 "
+        "(default: all of them).")
 
     @field_validator("runs")
     @classmethod
     def _check_runs(cls, value: int) -> int:
         return _at_least("runs", value, 2)
+
+    @field_validator("untuned_runs")
+    @classmethod
+    def _check_untuned_runs(cls, value):
+        return None if value is None else _at_least("untuned_runs", value, 2)
 
     @field_validator("seed")
     @classmethod
@@ -229,6 +238,11 @@ class JudgingSpec(SpecModel):
         """The number of runs of ``family``."""
         own = self.per_family.get(family)
         return own.runs if own is not None and own.runs is not None else self.runs
+
+    def untuned_runs_of(self, family: str) -> int:
+        """The number of runs of ``family`` that judge a tuned entrant's own gains (the first of its runs)."""
+        runs = self.runs_of(family)
+        return runs if self.untuned_runs is None else min(self.untuned_runs, runs)
 
     def duration_of(self, family: str) -> float | None:
         """The ``simulation.duration`` of ``family``'s runs, or None for the scenario's."""
