@@ -31,6 +31,7 @@ SKIPPED = [
     (r"^nftsm ros2(-sim)? ", "runs a DDS participant until its duration; tests/test_ros2_docs.py runs the commands of docs/ros2.md as processes"),
     (r"^nftsm bench\b", "times solve_ivp and python-control against the kernel (minutes); tests/test_bench.py tests the benchmark code"),
     (r"^nftsm league\b", "runs a whole league (every entrant tuned, then hundreds of runs); tests/test_league.py runs tiny leagues through the same runner"),
+    (r"^python -m nftsm\.cli\.docgen\b", "rewrites the generated docs in place; tests/test_docs_numbers.py checks them against what docgen makes"),
     (r"^nftsm (app|stream)\b", "serves a page or a stream until stopped; tests/test_app.py and tests/test_stream.py run them"),
 ]
 # (pattern, replacement or a function of the command): the short variant actually run

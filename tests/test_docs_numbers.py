@@ -592,3 +592,32 @@ def test_the_claims_league_section_is_generated_from_the_committed_league_and_fo
     assert text == league_claims(DOCS), "docs/claims.md's league section is stale: run python -m nftsm.cli.docgen docs"
     assert claims_follow(text, DOCS / LEAGUE_DATA) == []
     assert "ranks first" in text or "shares first place" in text or "is beaten" in text
+
+
+def test_the_claims_paper_league_section_is_generated_from_its_committed_data_and_follows_from_it():
+    from nftsm.cli.docgen import PAPER_LEAGUE_DATA, paper_league_claims, section
+    from nftsm.studies.league.claims import claims_follow
+
+    text = section(page("claims.md"), "paper-league")
+    assert text == paper_league_claims(DOCS), "docs/claims.md's paper-league section is stale: run python -m nftsm.cli.docgen docs"
+    if (DOCS / PAPER_LEAGUE_DATA).exists():
+        assert "Produced by `nftsm league paper-league" in text
+        assert claims_follow(text, DOCS / PAPER_LEAGUE_DATA) == []
+
+
+def test_docgen_copies_a_league_to_the_data_folder_of_its_name_and_refuses_another(tmp_path):
+    import json
+
+    from nftsm.cli.docgen import claims_data_folder
+    from nftsm.errors import LeagueError
+
+    league = tmp_path / "out"
+    league.mkdir()
+    for name, data in (("quick-league", "data/quick-league"), ("paper-league", "data/paper-league")):
+        (league / "provenance.json").write_text(json.dumps({"league": name}))
+        assert claims_data_folder(league, tmp_path / "docs") == tmp_path / "docs" / data
+    (league / "provenance.json").write_text(json.dumps({"league": "mine"}))
+    with pytest.raises(LeagueError, match=r"made from the leagues quick-league, paper-league; this folder holds the league 'mine'"):
+        claims_data_folder(league)
+    with pytest.raises(LeagueError, match="this folder holds no league output"):
+        claims_data_folder(tmp_path)

@@ -211,20 +211,53 @@ def embedded_symbols(precision: str) -> str:
 #: Generated sections of hand-written pages: page (from the repository's root) -> section name -> maker.
 LEAGUE_DATA = "data/quick-league"
 """The league the claims page is made from, under the docs folder (:func:`nftsm.studies.league.claims.write_claims_data`)."""
+PAPER_LEAGUE_DATA = "data/paper-league"
+"""The full shipped league, whose table the claims page shows after the quick league's."""
+CLAIMS_LEAGUES = {"quick-league": LEAGUE_DATA, "paper-league": PAPER_LEAGUE_DATA}
+"""League name -> its data folder under the docs folder (``python -m nftsm.cli.docgen docs --league OUT``)."""
+
+
+def _league_section(folder: str | Path, data: str, heading: str) -> str:
+    from nftsm.studies.league.claims import claims_section, provenance_sentence
+
+    data = Path(folder) / data
+    first, rest = claims_section(data, heading=heading).split("\n\n", 1)
+    return f"{first}\n\n{provenance_sentence(data)} Regenerate the page from a new league with `python -m nftsm.cli.docgen docs --league OUT`.\n\n{rest}"
 
 
 def league_claims(folder: str | Path = "docs") -> str:
     """The claims page's league section: :func:`~nftsm.studies.league.claims.claims_section` of the
-    committed league data, with where it ran."""
-    from nftsm.studies.league.claims import claims_section, provenance_sentence
-
-    data = Path(folder) / LEAGUE_DATA
-    text = claims_section(data)
-    first, rest = text.split("\n\n", 1)
-    return f"{first}\n\n{provenance_sentence(data)} Regenerate the page from a new league with `python -m nftsm.cli.docgen docs --league OUT`.\n\n{rest}"
+    committed ``quick-league`` data, with where it ran."""
+    return _league_section(folder, LEAGUE_DATA, "## The league: where the paper's law wins and loses")
 
 
-SECTIONS = {"README.md": {"scenario-summary": readme_scenario_summary}, "docs/claims.md": {"league": league_claims}}
+def paper_league_claims(folder: str | Path = "docs") -> str:
+    """The claims page's section of the full ``paper-league`` (1000 runs per family), from its committed
+    data; without them, how to make them."""
+    heading = "## The full league: `paper-league`"
+    if not (Path(folder) / PAPER_LEAGUE_DATA / "summary.csv").is_file():
+        return (f"{heading}\n\nNo `paper-league` output is committed. Make one with `nftsm league paper-league --out "
+                "results/paper-league --workers 2`, then `python -m nftsm.cli.docgen docs --league results/paper-league`.\n")
+    return _league_section(folder, PAPER_LEAGUE_DATA, heading)
+
+
+def claims_data_folder(league: str | Path, folder: str | Path = "docs") -> Path:
+    """Where ``--league OUT`` copies the league output ``league`` to: the data folder of its name
+    (:data:`CLAIMS_LEAGUES`); a league of another name is refused, naming the allowed ones."""
+    import json
+
+    from nftsm.errors import LeagueError
+
+    provenance = Path(league) / "provenance.json"
+    name = json.loads(provenance.read_text()).get("league") if provenance.is_file() else None
+    if name not in CLAIMS_LEAGUES:
+        raise LeagueError(f"--league {league}: the claims page is made from the leagues {', '.join(CLAIMS_LEAGUES)}; "
+                          f"this folder holds {'no league output' if name is None else f'the league {name!r}'}")
+    return Path(folder) / CLAIMS_LEAGUES[name]
+
+
+SECTIONS = {"README.md": {"scenario-summary": readme_scenario_summary},
+            "docs/claims.md": {"league": league_claims, "paper-league": paper_league_claims}}
 #: The same, slow to make (they compile the embedded controller): ``python -m nftsm.cli.docgen docs --embedded``.
 SLOW_SECTIONS = {"docs/embedded.md": {"object sizes: double": lambda: embedded_object_sizes("double"),
                                       "object sizes: single": lambda: embedded_object_sizes("single"),
@@ -445,7 +478,8 @@ if __name__ == "__main__":  # pragma: no cover
     if "--league" in sys.argv:  # a league output folder to take the claims page's numbers from
         from nftsm.studies.league.claims import write_claims_data
 
-        print(f"wrote {write_claims_data(sys.argv[sys.argv.index('--league') + 1], folder / LEAGUE_DATA)}")
+        league = sys.argv[sys.argv.index("--league") + 1]
+        print(f"wrote {write_claims_data(league, claims_data_folder(league, folder))}")
     written = write_pages(folder)
     for groups in (SECTIONS, SLOW_SECTIONS) if "--embedded" in sys.argv else (SECTIONS,):
         written += [update_sections(folder.parent / page, makers) for page, makers in groups.items()]

@@ -17,8 +17,12 @@ The command function (numba-compiled; all floats float64)::
 ``sampler(tau, params)`` returns the reference sample ``(x_r, y_r, theta_r, v_r, w_r, v_r',
 w_r')`` at any time ``tau`` (a tracker that follows the reference as a path searches it);
 ``params`` is passed to it unchanged; ``t`` is the time (s), ``(x, y, theta)`` and ``(v, w)``
-the measured pose and speeds; ``settings`` the tracker's block (read-only). It returns the
-commanded speeds in m/s and rad/s. It may allocate (the LQR's Riccati solver does).
+the measured pose and speeds; ``settings`` the tracker's block. It returns the commanded
+speeds in m/s and rad/s. It may allocate (the LQR's Riccati solver does). It never changes the
+settings at the start of its block, but it may keep a memory of its own results after them,
+written in place: every run owns its block (the LQR remembers its last gains there,
+:func:`nftsm.control.trackers.lqr.remembered_gain`), so what it remembers must be what it would
+compute again, bit for bit.
 
 The rate of the command
 -----------------------
