@@ -349,6 +349,13 @@ def lqr_command_diagonal(
     Scalars only, for a compiled loop that keeps the weights in its parameter array; ``q_*``
     positive (1/m^2, 1/m^2, 1/rad^2 per unit cost), ``r_*`` positive (s^2/m^2, s^2/rad^2).
     """
+    q, r = diagonal_weights(q_x, q_y, q_theta, r_v, r_w)
+    return lqr_command(x_e, y_e, theta_e, v_r, w_r, q, r, v_min)
+
+
+@compiled_allocating
+def diagonal_weights(q_x: float, q_y: float, q_theta: float, r_v: float, r_w: float):
+    """``(Q, R)`` = ``(diag(q_x, q_y, q_theta), diag(r_v, r_w))`` as arrays."""
     q = np.zeros((3, 3))
     q[0, 0] = q_x
     q[1, 1] = q_y
@@ -356,7 +363,7 @@ def lqr_command_diagonal(
     r = np.zeros((2, 2))
     r[0, 0] = r_v
     r[1, 1] = r_w
-    return lqr_command(x_e, y_e, theta_e, v_r, w_r, q, r, v_min)
+    return q, r
 
 
 def lqr_weights(q, r, v_min: float = 0.05) -> tuple[np.ndarray, np.ndarray, float]:
@@ -465,13 +472,7 @@ def remembered_gain(v_r: float, w_r: float, block) -> int:
         start = first + i * MEMO_ENTRY
         if block[start] == v_r and block[start + 1] == w_r:
             return start + 2
-    q = np.zeros((3, 3))
-    q[0, 0] = block[0]
-    q[1, 1] = block[1]
-    q[2, 2] = block[2]
-    r = np.zeros((2, 2))
-    r[0, 0] = block[3]
-    r[1, 1] = block[4]
+    q, r = diagonal_weights(block[0], block[1], block[2], block[3], block[4])
     k = lqr_gain(v_r, w_r, q, r, block[5])
     slot = int(block[SETTINGS_LENGTH])
     block[SETTINGS_LENGTH] = float((slot + 1) % entries)
