@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import builtins
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -101,6 +102,22 @@ def test_a_warm_start_takes_no_more_iterations_than_a_cold_one(nmpc, solver):
     assert warm_command.states == pytest.approx(cold_command.states, abs=1e-5)  # the same optimum
     warm.reset()
     assert warm.solve(0.05, state, samples, previous_input=applied).iterations == cold_command.iterations  # reset is a cold start
+
+
+def test_a_solve_that_needs_more_iterations_stops_at_the_budget(nmpc):
+    """From far off the paper's circle (-5.2 m, 7.8 m, reversing, turning the other way), cold: with
+    up to 100 iterations (its QPs within QP_MAX_ITERATIONS) the sqp solver takes 22 and does not
+    converge; by default it stops after SQP_MAX_ITERATIONS, reporting no convergence, with a finite
+    last iterate that starts at the measured state. (A solve that does not converge may end
+    outside the bounds: only a converged one is held to them.)"""
+    state = [-5.2, 7.8, -1.7, -0.5, -3.4]
+    samples = horizon_samples("circle", 0.0, 20, 0.05, speed=2.0, angular_speed=5.0)
+    longer = nmpc.UnicycleNmpc(20, 0.05, options={"max_iter": 100}).solve(0.0, state, samples)
+    assert longer.iterations > nmpc.SQP_MAX_ITERATIONS
+    command = nmpc.UnicycleNmpc(20, 0.05).solve(0.0, state, samples)
+    assert command.iterations == nmpc.SQP_MAX_ITERATIONS and not command.success
+    assert np.all(np.isfinite(command.states)) and np.all(np.isfinite(command.inputs))
+    assert command.states[0] == pytest.approx(state)
 
 
 @pytest.mark.parametrize(("arguments", "message"), [
@@ -220,6 +237,53 @@ def test_planned_from_measured_speeds_each_plan_starts_at_them_and_noisy_ones_br
     failures = {speeds: nftsm.simulate("paper-sine", {**noisy, "kinematic.nmpc.initial_speeds": speeds}).provenance["planner"]["failures"]
                 for speeds in ("measured", "commanded")}
     assert failures["commanded"] == 0 and failures["measured"] >= 3, failures  # of 11 plans (4 here)
+
+
+def test_after_a_failed_solve_the_next_plan_starts_cold(nmpc, monkeypatch):
+    """A planner whose second solve does not converge: that plan is applied, counted as a failure,
+    and the third solve starts from the measured state held over the horizon (as after reset), not
+    from the failed iterate; after a converged solve the next one is warm."""
+    import dataclasses
+
+    import nftsm
+
+    scenario = nftsm.load_scenario("paper-sine").with_overrides(PLANNED)
+    planner = nmpc.NmpcPlanner(scenario.kinematic.settings, scenario)
+    solve = planner.solver.solve
+    outcomes = iter([True, False, True])
+    starts = []
+
+    def solving(t, state, references):
+        starts.append(planner.solver._warm is None)
+        command = solve(t, state, references)
+        return dataclasses.replace(command, success=next(outcomes))
+
+    monkeypatch.setattr(planner.solver, "solve", solving)
+    pose, speeds = np.array([0.1, 0.2, 0.2]), np.array([0.0, 0.0])
+    blocks = [planner.plan(0.05 * k, pose, speeds) for k in range(3)]
+    assert starts == [True, False, True]  # cold, warm, cold after the failure
+    assert planner.failures == 1 and planner.timing()["failures"] == 1
+    assert blocks[1][0] == 0.05 and all(np.isfinite(blocks[1]))  # the failed plan is still applied
+
+
+@pytest.mark.slow
+def test_the_failed_plans_the_trackers_page_counts_on_the_paper_leagues_encoder_runs(nmpc):
+    """docs/trackers.md and NmpcPlanner's docstring: planned from the measured speeds, 16 and 44 of
+    the 101 plans of the paper league's second and third encoders runs fail; from the commanded
+    speeds none does."""
+    import nftsm
+    from nftsm.studies.league.runner import family_runs
+    from nftsm.studies.league.spec import load_league
+
+    league = load_league("paper-league")
+    entrant = next(e for e in league.entrants if e.name == "nmpc+pid")
+    runs = family_runs(league, "encoders")[1:3]
+    assert [run["sensor.encoders.ticks_per_rev"] for run in runs] == [1024, 1024]
+    failures = {speeds: [nftsm.simulate(entrant.scenario.with_overrides({**run, "kinematic.nmpc.initial_speeds": speeds}))
+                         .provenance["planner"]["failures"] for run in runs] for speeds in ("measured", "commanded")}
+    assert failures == {"measured": [16, 44], "commanded": [0, 0]}
+    text = open(Path(__file__).parents[1] / "docs" / "trackers.md").read()
+    assert "16 and 44 of the 101 plans of the second and third 5 s runs" in " ".join(text.split())
 
 
 @pytest.mark.slow

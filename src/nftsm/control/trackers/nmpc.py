@@ -48,6 +48,15 @@ Solvers
     iterations, its warm start not effective here, and ``sqpmethod`` with qpOASES was far slower
     (docs/design-notes.md, "Trackers").
 
+Iteration budget
+    a plan must be ready within its period. ``"sqp"`` stops after :data:`SQP_MAX_ITERATIONS`
+    iterations, each QP after :data:`QP_MAX_ITERATIONS` active-set iterations, and returns its last
+    iterate, reported as not converged (``success`` false; such an iterate, like that of any solve
+    that did not converge, may lie outside the bounds). Warm-started solves along a reference
+    take 2-4 iterations, within both caps; when a torque limit left the robot metres behind its
+    plan, solves without the budget took up to 2.5 s each, with it about 50 ms
+    (docs/design-notes.md, "Trackers").
+
 CasADi is an optional dependency: ``pip install "nftsm[mpc]"``. It is imported when a
 controller is built, not with this module.
 """
@@ -65,6 +74,12 @@ SOLVERS = ("ipopt", "sqp")
 
 DEFAULT_SOLVER = "sqp"
 """The default solver: about seven times faster than IPOPT per call here (module docstring, Solvers)."""
+
+SQP_MAX_ITERATIONS = 10
+"""The iterations ``"sqp"`` may take per call (module docstring, Iteration budget)."""
+
+QP_MAX_ITERATIONS = 50
+"""The active-set iterations of each of ``"sqp"``'s QPs (``qrqp``; module docstring, Iteration budget)."""
 
 STATES = 5
 INPUTS = 2
@@ -182,9 +197,10 @@ def _solver_options(solver: str, options: dict | None) -> tuple[str, dict]:
             "print_iteration": False,
             "print_status": False,
             "qpsol": "qrqp",
-            "qpsol_options": {"print_iter": False, "print_header": False, "print_info": False, "error_on_fail": False},
+            "qpsol_options": {"print_iter": False, "print_header": False, "print_info": False, "error_on_fail": False,
+                              "max_iter": QP_MAX_ITERATIONS},
             "hessian_approximation": "exact",
-            "max_iter": 100,
+            "max_iter": SQP_MAX_ITERATIONS,
             "tol_pr": 1e-8,
             "tol_du": 1e-8,
             "error_on_fail": False,
@@ -584,7 +600,13 @@ class NmpcPlanner:
     noise stays with the speed loop. From the measured speeds, each plan starts wherever the
     measurement is: on the ``encoders`` family of the paper league (1024-4096 ticks differenced
     at 1 kHz; one tick of 1024 in 1 ms is 3.07 m/s of forward speed for the paper's robot, r =
-    1 m) many solves then failed (77 of the 101 plans of one 5 s run), some taking seconds each.
+    1 m) many solves then fail (16 and 44 of the 101 plans of its second and third 5 s runs, both
+    with 1024 ticks; none planned from the commanded speeds).
+
+    A plan whose solve did not converge is applied (its first input is the solver's last iterate),
+    and the next plan starts cold (:meth:`UnicycleNmpc.reset`): a failed iterate warm-started the
+    next solve into failing too (on an ``actuator_limits`` run of the paper league that lost the
+    reference, 114 failed solves of 401 with the warm start kept, 32 with a cold start).
 
     Parameters
     ----------
@@ -619,7 +641,9 @@ class NmpcPlanner:
         state = np.concatenate((np.asarray(pose, dtype=float), np.asarray(start, dtype=float)))
         references = np.array([self._sample(t + offset)[:REFERENCE_FIELDS] for offset in self._offsets])
         command = self.solver.solve(t, state, references)
-        self.failures += not command.success
+        if not command.success:  # a failed solve's iterate is no warm start: the next plan starts cold
+            self.failures += 1
+            self.solver.reset()
         self._block = [float(t), float(state[3]), float(state[4]), command.a, command.alpha]
         return list(self._block)
 
