@@ -415,6 +415,16 @@ def test_own_gains_run_the_first_untuned_runs_of_a_family_unless_the_entrant_tun
     assert spec.load_league(_spec(judging__runs=3, judging__untuned_runs=10)).spec.judging.untuned_runs_of("nominal") == 3
 
 
+def test_dask_is_given_the_parts_of_entrants_that_plan_in_python_first_the_rest_in_order():
+    league = spec.load_league("paper-league")
+    jobs = [(entrant, family, f"{entrant.index}-{family}") for entrant in league.entrants for family in league.spec.families]
+    ordered = runner.submission_order(jobs)
+    families = list(league.spec.families)
+    assert [(e.name, f) for e, f, _ in ordered[:len(families)]] == [("nmpc+pid", f) for f in families]
+    rest = [job for job in jobs if job[0].name != "nmpc+pid"]
+    assert ordered[len(families):] == rest and sorted(p for *_, p in ordered) == sorted(p for *_, p in jobs)
+
+
 @pytest.mark.slow
 def test_judging_on_dask_workers_gives_the_same_summary(tiny_league, tmp_path, monkeypatch):
     pytest.importorskip("distributed")

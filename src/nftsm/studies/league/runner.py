@@ -375,12 +375,23 @@ def _dask_judge(league_source: dict, entrant_index: int, family: str, gains: dic
     return judge_part(league, league.entrants[entrant_index], family, gains)
 
 
+def submission_order(jobs: list[tuple]) -> list[tuple]:
+    """The judging parts ``(entrant, family, path)`` in the order they are given to Dask: those of
+    entrants whose tracker plans in Python (the NMPC, every run one by one) first, the rest after,
+    each group in the spec's order. The slowest parts start first, so that the workers do not
+    end with one of them running alone (a part's rows do not depend on the order)."""
+    def plans_in_python(job) -> bool:
+        return job[0].scenario.kinematic.tracker.planning is not None
+
+    return sorted(jobs, key=lambda job: not plans_in_python(job))
+
+
 def _judge_on_dask(league, jobs, tunings, finished, workers, scheduler) -> None:
     source = league.spec.model_dump(mode="json", exclude_none=True)
     source["scenario"] = _scenario_path_for_workers(league)
     with dask_client(workers, scheduler, LeagueError) as (distributed, client):
         futures = {}
-        for entrant, family, path in jobs:
+        for entrant, family, path in submission_order(jobs):
             future = client.submit(_dask_judge, source, entrant.index, family, tunings[entrant.index]["gains"], pure=False, retries=2)
             futures[future] = (entrant, family, path)
         for future in distributed.as_completed(futures):
