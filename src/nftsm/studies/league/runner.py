@@ -391,8 +391,10 @@ def _judge_on_dask(league, jobs, tunings, finished, workers, scheduler) -> None:
     source["scenario"] = _scenario_path_for_workers(league)
     with dask_client(workers, scheduler, LeagueError) as (distributed, client):
         futures = {}
-        for entrant, family, path in submission_order(jobs):
-            future = client.submit(_dask_judge, source, entrant.index, family, tunings[entrant.index]["gains"], pure=False, retries=2)
+        ordered = submission_order(jobs)
+        for rank, (entrant, family, path) in enumerate(ordered):
+            future = client.submit(_dask_judge, source, entrant.index, family, tunings[entrant.index]["gains"], pure=False,
+                                   retries=2, priority=len(ordered) - rank)  # Dask starts the higher priority first
             futures[future] = (entrant, family, path)
         for future in distributed.as_completed(futures):
             entrant, family, path = futures.pop(future)
