@@ -2,9 +2,9 @@
 
 Runs the ``nmpc+pid`` entrant of ``paper-league`` on the first ``--runs`` runs of its
 ``actuator_limits`` family (torque limits of 0.3-1.0 N m, under which the PID speed loop can leave
-the robot metres behind), once as shipped and once as the NMPC was before its budget: ``sqp`` up to
-100 iterations, each QP up to qrqp's default 1000, a failed solve's iterate kept as the next warm
-start. For each run and each way it prints the run's wall time, its RMS x_e, the solves, those
+the robot metres behind) three ways: as shipped; with the budget but a failed solve's iterate kept
+as the next warm start (``warm``); and as the NMPC was before its budget (``before``: ``sqp`` up to
+100 iterations, each QP up to qrqp's default 1000, the warm start kept). For each run and each way it prints the run's wall time, its RMS x_e, the solves, those
 that did not converge, and the slowest solve. The gains are the entrant's own, or its tuned ones
 from a league's ``tuning.json`` (``--tuning``).
 
@@ -57,11 +57,10 @@ def main() -> None:
             self.solver.reset = reset.__get__(self.solver)
 
     shipped = (nmpc.SQP_MAX_ITERATIONS, nmpc.QP_MAX_ITERATIONS)
-    for way in ("shipped", "before"):
-        nmpc._PROBLEMS.clear()
-        if way == "before":
-            nmpc.SQP_MAX_ITERATIONS, nmpc.QP_MAX_ITERATIONS = 100, 1000
-            nmpc.NmpcPlanner.plan = plan_keeping_warm
+    ways = {"shipped": (shipped, original_plan), "warm": (shipped, plan_keeping_warm), "before": ((100, 1000), plan_keeping_warm)}
+    for way, (budget, plan) in ways.items():
+        nmpc._PROBLEMS.clear()  # built problems are kept by their options, not by the budget
+        (nmpc.SQP_MAX_ITERATIONS, nmpc.QP_MAX_ITERATIONS), nmpc.NmpcPlanner.plan = budget, plan
         simulate_metrics([entrant.scenario.with_overrides({**runs[0], **gains})])  # compile, build
         for index, overrides in enumerate(runs):
             solves.clear()
@@ -73,7 +72,7 @@ def main() -> None:
             print(f"{way:8s} run {index}: torque limit {overrides['actuator.torque_limit']:.3f} N m, {seconds:6.2f} s, "
                   f"RMS x_e {metrics['rms_x_e']:.4f} m, {len(solves)} solves, {failed} not converged, "
                   f"slowest {1e3 * slowest:.1f} ms", flush=True)
-    nmpc.SQP_MAX_ITERATIONS, nmpc.QP_MAX_ITERATIONS = shipped
+    (nmpc.SQP_MAX_ITERATIONS, nmpc.QP_MAX_ITERATIONS), nmpc.NmpcPlanner.plan = shipped, original_plan
 
 
 if __name__ == "__main__":

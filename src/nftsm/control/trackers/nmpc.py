@@ -606,7 +606,8 @@ class NmpcPlanner:
     A plan whose solve did not converge is applied (its first input is the solver's last iterate),
     and the next plan starts cold (:meth:`UnicycleNmpc.reset`): a failed iterate warm-started the
     next solve into failing too (on an ``actuator_limits`` run of the paper league that lost the
-    reference, 114 failed solves of 401 with the warm start kept, 32 with a cold start).
+    reference, 114 failed solves of 401 with the warm start kept, 32 with a cold start:
+    ``python tools/probes/nmpc_budget.py --runs 2``, with the league's tuned gains).
 
     Parameters
     ----------

@@ -380,10 +380,7 @@ def submission_order(jobs: list[tuple]) -> list[tuple]:
     entrants whose tracker plans in Python (the NMPC, every run one by one) first, the rest after,
     each group in the spec's order. The slowest parts start first, so that the workers do not
     end with one of them running alone (a part's rows do not depend on the order)."""
-    def plans_in_python(job) -> bool:
-        return job[0].scenario.kinematic.tracker.planning is not None
-
-    return sorted(jobs, key=lambda job: not plans_in_python(job))
+    return sorted(jobs, key=lambda job: job[0].scenario.kinematic.tracker.planning is None)
 
 
 def _judge_on_dask(league, jobs, tunings, finished, workers, scheduler) -> None:
