@@ -420,8 +420,9 @@ class Tuner:
             self.mc_status.object = f'<span data-state="failed">failed: {html.escape(state["error"])}</span>'
             return
         word = "cancelled" if self.mc_cancelled.is_set() else "done"
-        self.mc_status.object = f'<span data-state="{word}">{word}: {state["done"]} / {state["total"]} runs in {seconds:.1f} s</span>'
-        self._draw_monte_carlo()
+        with pn.io.hold():  # one message: a page that says "done" already shows the histogram
+            self._draw_monte_carlo()
+            self.mc_status.object = f'<span data-state="{word}">{word}: {state["done"]} / {state["total"]} runs in {seconds:.1f} s</span>'
 
     def _draw_monte_carlo(self) -> None:
         state = self.mc_state
