@@ -7,6 +7,7 @@ from __future__ import annotations
 import csv
 import json
 import math
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -343,6 +344,55 @@ def test_an_interrupted_league_resumes_to_the_identical_outputs_without_redoing_
     for name in ("summary.csv", "table.md", "tuning.json", "spec.toml"):
         assert (out / name).read_text() == (reference / name).read_text(), name
     assert (out / "league.parquet").read_bytes() == (reference / "league.parquet").read_bytes()
+
+
+@pytest.mark.slow
+def test_recompute_computes_only_the_named_part_and_keeps_every_other_from_the_finished_output(tiny_league, tmp_path,
+                                                                                               monkeypatch):
+    reference, _, _ = tiny_league
+    out = tmp_path / "tiny"
+    shutil.copytree(reference, out)
+    monkeypatch.setattr(runner, "step_cost", lambda scenario: StepCost(12.5, 12.5))
+    judged, tuned = [], []
+    original_judge = runner.judge_part
+
+    def judging(*args, **kwargs):
+        judged.append((args[1].name, args[2]))
+        if len(judged) > 1:
+            raise KeyboardInterrupt
+        return original_judge(*args, **kwargs)
+
+    monkeypatch.setattr(runner, "judge_part", judging)
+    monkeypatch.setattr(runner, "tune_part", lambda *args, **kwargs: tuned.append(args) or {})
+    parts = ["pi_smc/mismatch", "nftsm/nominal"]
+    with pytest.raises(KeyboardInterrupt):  # interrupted after the first of the two parts
+        runner.run_league(TINY, out, progress=False, command=COMMAND, recompute=parts)
+    assert (out / "table.md").read_text() == (reference / "table.md").read_text()  # the finished output stays until the end
+    judged.clear()
+    monkeypatch.setattr(runner, "judge_part", lambda *args, **kwargs: judged.append((args[1].name, args[2])) or
+                        original_judge(*args, **kwargs))
+    outcome = runner.run_league(TINY, out, progress=False, command=COMMAND, recompute=parts)
+    assert judged == [("pi_smc", "mismatch")] and tuned == []  # the interrupted recompute resumed, nothing redone
+    assert (outcome.parts_done, outcome.parts_reused) == (1, 5)
+    for name in ("summary.csv", "table.md", "tuning.json", "spec.toml"):  # the same code: the same league
+        assert (out / name).read_text() == (reference / name).read_text(), name
+    assert (out / "league.parquet").read_bytes() == (reference / "league.parquet").read_bytes()
+    provenance = json.loads((out / "provenance.json").read_text())
+    assert provenance["recomputed"] == ["nftsm/nominal", "pi_smc/mismatch"]
+    assert provenance["kept_from"] == json.loads((reference / "provenance.json").read_text())
+    assert not runner.partial_folder(out).exists()
+
+
+def test_recompute_refuses_a_part_the_spec_lacks_and_an_output_without_its_league(tmp_path):
+    with pytest.raises(LeagueError, match=r"'pid/nominal'.*ENTRANT one of \['nftsm', 'pi_smc'\] and FAMILY one of \['nominal', 'mismatch'\]"):
+        runner.run_league(TINY, tmp_path / "tiny", progress=False, recompute=["pid/nominal"])
+    with pytest.raises(LeagueError, match="needs the finished league in .*no readable provenance.json"):
+        runner.run_league(TINY, tmp_path / "tiny", progress=False, recompute=["nftsm/nominal"])
+    other = tmp_path / "other"
+    other.mkdir()
+    (other / "provenance.json").write_text(json.dumps({"league": "big", "spec_hash": "0" * 64}))
+    with pytest.raises(LeagueError, match="league of another spec \\(league 'big'"):
+        runner.run_league(TINY, other, progress=False, recompute=["nftsm/nominal"])
 
 
 @pytest.mark.slow

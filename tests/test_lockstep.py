@@ -64,7 +64,9 @@ def assert_rows_identical(rows, expected):
     {"controller.kind": "super_twisting", "disturbance.kind": ["paper", "step"],
      "disturbance.step.value": [0.2, -0.1, 0.05], "disturbance.step.start": 0.2},
     {"controller.kind": "smc", "estimator.kind": "none"},
-], ids=["nftsm-libm", "nftsm-fast", "super_twisting-two-disturbances", "smc-no-estimator"])
+    # the PID's anti-windup holding its integrals while the torque saturates
+    {"controller.kind": "pid", "estimator.kind": "none", "actuator.torque_limit": 0.4},
+], ids=["nftsm-libm", "nftsm-fast", "super_twisting-two-disturbances", "smc-no-estimator", "pid-saturated"])
 def test_lockstep_rows_equal_the_one_by_one_rows_bit_for_bit(overrides):
     scenarios = monte_carlo(LANES + 9, **overrides)  # a full chunk and a padded one
     from nftsm.kernel.lowering import build_parameters

@@ -23,8 +23,11 @@ from nftsm.cli.boundary import UserError
 @click.option("--no-resume", is_flag=True, help="Discard the finished parts of an interrupted league in OUT.partial/ and start again.")
 @click.option("--workers", type=click.IntRange(min=1), default=None, help="Judge on a local Dask cluster of N worker processes.")
 @click.option("--scheduler", metavar="ADDRESS", default=None, help="Judge on an existing Dask cluster (e.g. tcp://127.0.0.1:8786).")
+@click.option("--recompute", "recompute", multiple=True, metavar="ENTRANT/FAMILY",
+              help="Compute this judging part again, keeping every other part from the finished league in --out "
+                   "(which it replaces); repeatable.")
 @click.option("--quiet", is_flag=True, help="No progress bars and no printed table.")
-def league(spec, out, overwrite, no_resume, workers, scheduler, quiet):
+def league(spec, out, overwrite, no_resume, workers, scheduler, recompute, quiet):
     """Run the league SPEC (a shipped name such as quick-league, or a league TOML file) into --out.
 
     Every entrant is tuned with the same trials, objective, constraints and training
@@ -32,6 +35,8 @@ def league(spec, out, overwrite, no_resume, workers, scheduler, quiet):
     league.parquet (one row per run), summary.csv (intervals and shared ranks), table.md,
     report.html, spec.toml, tuning.json and provenance.json, whole or not at all; finished
     parts wait in OUT.partial/ meanwhile, so running the command again resumes an interrupted league.
+    With --recompute, only the named judging parts are computed; the others come from the
+    finished league already in --out.
     """
     from nftsm.errors import NftsmError
     from nftsm.studies.league.runner import partial_folder, run_league
@@ -40,7 +45,7 @@ def league(spec, out, overwrite, no_resume, workers, scheduler, quiet):
     command = "nftsm " + shlex.join(arguments) if "league" in arguments else f"nftsm league {spec} --out {out}"
     try:
         outcome = run_league(spec, out, resume=not no_resume, overwrite=overwrite, workers=workers, scheduler=scheduler,
-                             progress=not quiet, command=command)
+                             progress=not quiet, command=command, recompute=recompute)
     except KeyboardInterrupt:
         click.echo(f"interrupted: the finished parts are kept in {partial_folder(out)}; run the same command to resume", err=True)
         raise SystemExit(130) from None

@@ -103,6 +103,11 @@ class Law:
     observer_gain : callable or None
         ``observer_gain(settings) -> float``: the bandwidth of the closed loop's disturbance
         observer the law runs with (``nftsm_robust``); None for none.
+    anti_windup : callable or None
+        ``anti_windup(settings) -> bool``: whether the kernel holds the law's first two states,
+        the integrals of ``e1`` and ``e2``, while a torque saturates (conditional integration,
+        :func:`nftsm.kernel.closed_loop.held_integral_rate`: a held integral may only shrink);
+        None: the law has no integrals to hold (``pid`` declares it).
     singularity : str
         What the law's nonzero event means, for the error message; ``{settings}`` in it stands
         for the law's settings (e.g. ``{settings.limit:g}``).
@@ -121,6 +126,7 @@ class Law:
     description: str = ""
     ideal_velocity: bool = False
     observer_gain: Callable[[Any], float] | None = None
+    anti_windup: Callable[[Any], bool] | None = None
     singularity: str = "the law met a singularity"
     compiled: bool = True
     compared_by_default: bool = False
@@ -283,6 +289,7 @@ def register_law(
     description: str = "",
     ideal_velocity: bool = False,
     observer_gain: Callable[[Any], float] | None = None,
+    anti_windup: Callable[[Any], bool] | None = None,
     singularity: str = "the law met a singularity",
     compared_by_default: bool = False,
     replace: bool = False,
@@ -309,7 +316,7 @@ def register_law(
         ``initial_state(settings, e1, e2) -> list of float``; default zeros.
     description : str, optional
         One line for the docs.
-    ideal_velocity, observer_gain, singularity, compared_by_default
+    ideal_velocity, observer_gain, anti_windup, singularity, compared_by_default
         See :class:`Law`.
     replace : bool, optional
         Allow replacing a registered law of the same name.
@@ -323,7 +330,8 @@ def register_law(
     ------
     LawRegistrationError
         A bad name, a name already taken (without ``replace``), a settings model whose fields
-        lack defaults, or a state of the wrong length.
+        lack defaults, a state of the wrong length, or ``anti_windup`` on a law with fewer
+        than two states.
     """
     check_name(name, "law")
     if name in LAWS and not replace:
@@ -342,9 +350,13 @@ def register_law(
     start = list(initial(defaults, 0.0, 0.0))
     if len(start) != len(names):
         raise LawRegistrationError(f"initial_state gives {len(start)} values for {len(names)} state names {list(names)}")
+    if anti_windup is not None and len(names) < 2:
+        raise LawRegistrationError(f"anti_windup holds the law's first two states, the integrals of e1 and e2; "
+                                   f"got state_names={list(names)!r}")
     entry = Law(
         name=name, speed_loop=law, settings=settings, lower=lower or lower_numeric_fields, state_names=names,
         initial_state=initial, description=description, ideal_velocity=ideal_velocity, observer_gain=observer_gain,
+        anti_windup=anti_windup,
         singularity=singularity, compiled=is_numba_function(law), compared_by_default=compared_by_default,
     )
     entry.lower(defaults)  # fails now, not in the middle of a study

@@ -271,6 +271,23 @@ def commanded_torques(acc1, acc2, delta_hat1, delta_hat2, R, r, m, I, limit):
 
 
 @compiled
+def held_integral_rate(rate, integral, anti_windup, tau1_cmd, tau2_cmd, tau1, tau2):
+    r"""The rate of a speed-loop integral under anti-windup by conditional integration.
+
+    With ``anti_windup`` nonzero (the law's ``anti_windup``, :mod:`nftsm.control.registry`) and
+    either torque saturated (``tau != tau_cmd``), the integral is held unless its rate brings
+    it towards zero, :math:`\dot\varepsilon\,\varepsilon < 0`: it may unwind, never wind up
+    (Astrom & Hagglund, *Advanced PID Control*, 2006, sec. 3.5). Both channels are held
+    together, because each wheel's torque mixes both channels' commands (eq (19)). Otherwise
+    ``rate`` unchanged: a run whose torques never saturate is the run without anti-windup, bit
+    for bit.
+    """
+    if anti_windup != 0.0 and (tau1 != tau1_cmd or tau2 != tau2_cmd) and rate * integral >= 0.0:
+        return 0.0
+    return rate
+
+
+@compiled
 def control_law(kinds, t, reference, x, y, theta, v, w, controller_state, params, controller_rate, signals):
     """:func:`control_law_with_trig` with the measured heading's :func:`heading_trig` computed here."""
     cos_theta, sin_theta = heading_trig(theta, params)
@@ -286,7 +303,8 @@ def control_law_with_trig(kinds, t, reference, x, y, theta, cos_theta, sin_theta
     Reference sample, pose error (5), kinematic law (7) (or the scenario's kinematic tracker,
     :func:`tracked_speed_errors`), speed error (13), the rate of ``V_c`` with eq (6), the estimator (20)-(23)/(25), the speed-loop law of the scenario (the paper's
     NFTSM (17) or any law of :mod:`nftsm.control.registry`), the disturbance observer when the
-    law runs with one, the model inversion ``E^-1`` of eq (19) and the torque limit.
+    law runs with one, the model inversion ``E^-1`` of eq (19), the torque limit and the law's
+    anti-windup (:func:`held_integral_rate`).
 
     Parameters
     ----------
@@ -365,6 +383,11 @@ def control_law_with_trig(kinds, t, reference, x, y, theta, cos_theta, sin_theta
     delta_hat2 += observer2
     tau1_cmd, tau2_cmd, tau1, tau2 = commanded_torques(acc1, acc2, delta_hat1, delta_hat2, model_R, model_r, model_m, model_I,
                                                        params[L.P_TORQUE_LIMIT])
+    anti_windup = params[L.P_ANTI_WINDUP]
+    if anti_windup != 0.0:
+        for k in range(law_start, law_start + 2):
+            controller_rate[k] = held_integral_rate(controller_rate[k], controller_state[k], anti_windup, tau1_cmd, tau2_cmd,
+                                                    tau1, tau2)
     if observer_gain != 0.0:
         applied1, applied2 = speed_acceleration(tau1, tau2, model_R, model_r, model_m, model_I)
         controller_rate[z] = disturbance_observer_rate(observer1, applied1, observer_gain)

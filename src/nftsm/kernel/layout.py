@@ -67,6 +67,7 @@ FIXED_FIELDS = (
     ("STATE_BOUND", "a state beyond this magnitude stops the run"),
     ("MATH", "maths of the hot transcendentals: MATH_LIBM or MATH_FAST"),
     ("TRACKER", "kinematic tracker: TRACKER_CLOSED_FORM (eq (7) inline) or TRACKER_FUNCTION (the run's tracker function)"),
+    ("ANTI_WINDUP", "1: the law's first two states, the integrals of e1 and e2, are held while a torque saturates"),
 )
 
 #: The variable-length blocks after the fixed fields, in order: ``(name, what it holds)``.

@@ -89,6 +89,7 @@ def build_parameters(scenario: Scenario) -> np.ndarray:
         L.P_IDEAL_VELOCITY: 1.0 if law.ideal_velocity else 0.0,
         L.P_OBSERVER_GAIN: law.observer_gain(ctrl.settings) if law.observer_gain else 0.0,
         L.P_LAW_STATES: len(law.state_names),
+        L.P_ANTI_WINDUP: 1.0 if law.anti_windup and law.anti_windup(ctrl.settings) else 0.0,
         L.P_EST_KIND: L.ESTIMATOR_CODES[est.kind],
         L.P_NODES: est.nodes,
         L.P_WIDTH: est.width,

@@ -1,8 +1,10 @@
-"""Computed torque with PID on the speed error (derivative through a first-order filter)."""
+"""Computed torque with PID on the speed error (derivative through a first-order filter), with
+anti-windup: while a torque saturates its integrals are held unless they unwind
+(:func:`nftsm.kernel.closed_loop.held_integral_rate`)."""
 
 from __future__ import annotations
 
-from pydantic import Field, field_validator
+from pydantic import Field, StrictBool, field_validator
 
 from nftsm.control.baselines import pid_error_rate
 from nftsm.control.registry import register_law
@@ -17,6 +19,8 @@ class PidSettings(LawSettings):
     ki: float = Field(5.0, description="Integral gain (1/s^2), >= 0.")
     kd: float = Field(0.1, description="Derivative gain (-), >= 0.")
     derivative_filter: float = Field(0.01, description="Time constant of the derivative filter (s), > 0.")
+    anti_windup: StrictBool = Field(
+        True, description="Hold the integrals while a torque saturates, unless they unwind (conditional integration).")
 
     @field_validator("kp", "ki", "kd")
     @classmethod
@@ -27,6 +31,10 @@ class PidSettings(LawSettings):
     @classmethod
     def _check_positive(cls, value: float, info) -> float:
         return finite_positive(info.field_name, value)
+
+
+def _lower(settings: PidSettings) -> list[float]:
+    return [settings.kp, settings.ki, settings.kd, settings.derivative_filter]
 
 
 @compiled
@@ -43,8 +51,9 @@ def pid_speed_loop(t, e1, e2, state, settings, state_rate, out):
 
 
 register_law(
-    "pid", pid_speed_loop, PidSettings, state_names=("int_e1", "int_e2", "filtered_e1", "filtered_e2"),
+    "pid", pid_speed_loop, PidSettings, lower=_lower, state_names=("int_e1", "int_e2", "filtered_e1", "filtered_e2"),
+    anti_windup=lambda settings: settings.anti_windup,
     initial_state=lambda settings, e1, e2: [0.0, 0.0, e1, e2],  # the filter starts at e(0): no derivative kick
-    description="Computed torque with PID on the speed error, derivative through a first-order filter.",
+    description="Computed torque with PID on the speed error, derivative through a first-order filter, anti-windup.",
     compared_by_default=True,
 )

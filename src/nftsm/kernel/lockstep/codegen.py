@@ -66,6 +66,8 @@ def _lane_body(shape: LaneShape, record: str | None) -> list[str]:
     one-by-one kernel's record, row ``L.S_<name>`` (``"trace"``: what
     :func:`~nftsm.kernel.closed_loop.control_law_with_trig` and
     :func:`~nftsm.kernel.closed_loop.record_disturbance` write, by the same functions)."""
+    from nftsm.control.registry import get_law
+
     n = shape.nodes
     lines = [
         f"law_state = stack_vector({shape.law_states})",
@@ -111,6 +113,9 @@ def _lane_body(shape: LaneShape, record: str | None) -> list[str]:
         f"    {row('RATE', 'OBSERVER')} = 0.0",
         f"    {row('RATE', 'OBSERVER + 1')} = 0.0",
     ]
+    if get_law(shape.law).anti_windup is not None:
+        lines += [f"    law_rate[{k}] = held_integral_rate(law_rate[{k}], law_state[{k}], {_pt('ANTI_WINDUP')}, tau1_cmd, tau2_cmd, "
+                  "tau1, tau2)" for k in range(2)]
     lines += [f"    {row('RATE', f'LAW_STATE + {k}')} = law_rate[{k}]" for k in range(shape.law_states)]
     lines.append("    EV[i] = event")
     if record == "metrics":
@@ -178,7 +183,13 @@ from nftsm.dynamics.robot import disturbance_acceleration
 from nftsm.jit.intrinsics import LANES, NoAliasCompiler, lane_column, stack_vector
 from nftsm.jit.mathmode import inlined_twin, mode_sincos
 from nftsm.kernel import layout as L
-from nftsm.kernel.closed_loop import commanded_torques, reduced_plant_rate_with_trig, reference_of, speed_errors
+from nftsm.kernel.closed_loop import (
+    commanded_torques,
+    held_integral_rate,
+    reduced_plant_rate_with_trig,
+    reference_of,
+    speed_errors,
+)
 from nftsm.kernel.kinds import reference_module
 from nftsm.kernel.lockstep.metrics import RECORD_ROWS, metrics_update
 from nftsm.kernel.lockstep.steps import stop_lane, trace_rows

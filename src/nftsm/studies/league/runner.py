@@ -40,6 +40,7 @@ from nftsm.folders import FolderLock, check_output_target, remove_leftovers, sta
 from nftsm.studies.cluster import check_workers_or_scheduler, dask_client
 from nftsm.studies.league.compute import step_cost
 from nftsm.studies.league.families import get_family
+from nftsm.studies.league.recompute import finished_provenance, parse_parts, part_name, seed_parts
 from nftsm.studies.league.seeds import check_disjoint, family_seed, training_seed
 from nftsm.studies.league.spec import Entrant, League, LeagueSpec, add_league_metrics, load_league
 from nftsm.studies.league.summary import SUMMARY_COLUMNS, summarize
@@ -222,6 +223,7 @@ def run_league(
     scheduler: str | None = None,
     progress: bool = True,
     command: str | None = None,
+    recompute: tuple[str, ...] | list[str] = (),
 ) -> LeagueOutcome:
     """Run a league into ``out``.
 
@@ -247,6 +249,10 @@ def run_league(
         Progress bars (tqdm, on stderr).
     command : str, optional
         The command line that ran the league, recorded beside its numbers.
+    recompute : sequence of str, optional
+        ``ENTRANT/FAMILY`` judging parts to compute again; every other part is kept from the
+        finished league of the same spec in ``out``, which is replaced
+        (:mod:`nftsm.studies.league.recompute`).
 
     Returns
     -------
@@ -255,8 +261,9 @@ def run_league(
     Raises
     ------
     LeagueError
-        A bad spec or option, an entrant whose planner cannot be built (CasADi missing for the NMPC), or
-        ``OUT.partial/`` holding another league's parts with ``resume``.
+        A bad spec or option, an entrant whose planner cannot be built (CasADi missing for the NMPC),
+        ``OUT.partial/`` holding another league's parts with ``resume``, or ``recompute`` naming a
+        part the spec does not have or without a finished league of the spec in ``out``.
     ResultFolderError
         ``out`` holds something else, or an earlier league without ``overwrite``.
     """
@@ -269,13 +276,18 @@ def run_league(
     check_pyarrow()
     check_planners(league)
     out = Path(out)
+    recomputed = parse_parts(league, list(recompute))
+    if recomputed:
+        finished_provenance(league, out)
+        overwrite = True  # the recomputed league replaces the one it keeps the other parts of
     check_output_target(out, overwrite, COMMAND)
     partial = partial_folder(out)
     if partial.exists() and not partial.is_dir():
         raise LeagueError(f"{partial} is a file; the league stages its parts in that folder: move the file away")
     with FolderLock(partial / ".nftsm.lock", partial):
         return _run_locked(league, out, partial, resume=resume, overwrite=overwrite, workers=workers, scheduler=scheduler,
-                           progress=progress, command=command, started=started, load_start=load_start)
+                           progress=progress, command=command, started=started, load_start=load_start,
+                           recomputed=recomputed)
 
 
 def check_planners(league: League) -> None:
@@ -310,8 +322,10 @@ def _prepare_partial(league: League, partial: Path, resume: bool) -> None:
         write_atomic(marker, _json(identity))
 
 
-def _run_locked(league, out, partial, *, resume, overwrite, workers, scheduler, progress, command, started, load_start) -> LeagueOutcome:
+def _run_locked(league, out, partial, *, resume, overwrite, workers, scheduler, progress, command, started, load_start,
+                recomputed=()) -> LeagueOutcome:
     _prepare_partial(league, partial, resume)
+    kept_from = seed_parts(league, out, partial, list(recomputed), _json) if recomputed else None
     seed, conditions = training_conditions(league)
     seeds = judging_seeds(league)
     check_disjoint(seed, seeds.values())
@@ -363,8 +377,9 @@ def _run_locked(league, out, partial, *, resume, overwrite, workers, scheduler, 
     finally:
         bar.close()
     all_rows = [row for entrant in entrants for family in families for row in rows[(entrant.index, family)]]
+    recompute = {"recomputed": [part_name(league, part) for part in recomputed], "kept_from": kept_from} if recomputed else {}
     outcome = _write_output(league, out, all_rows, tunings, seed, seeds, conditions, overwrite=overwrite, command=command,
-                            started=started, load_start=load_start, done=done, reused=reused)
+                            started=started, load_start=load_start, done=done, reused=reused, recompute=recompute)
     shutil.rmtree(partial, ignore_errors=True)
     return outcome
 
@@ -411,7 +426,7 @@ def _scenario_path_for_workers(league: League) -> str:
 
 
 def _write_output(league, out, rows, tunings, seed, seeds, conditions, *, overwrite, command, started, load_start,
-                  done, reused) -> LeagueOutcome:
+                  done, reused, recompute=None) -> LeagueOutcome:
     import pyarrow as pa
     import pyarrow.parquet as pq
 
@@ -442,7 +457,8 @@ def _write_output(league, out, rows, tunings, seed, seeds, conditions, *, overwr
         write_atomic(stage / "spec.toml", league.text)
         write_atomic(stage / "tuning.json", _json(tuning))
         seconds = time.perf_counter() - started
-        write_atomic(stage / "provenance.json", _json(_provenance(command, seconds, load_start, done, reused, league)))
+        provenance = {**_provenance(command, seconds, load_start, done, reused, league), **(recompute or {})}
+        write_atomic(stage / "provenance.json", _json(provenance))
     files = [out / name for name in ("league.parquet", "summary.csv", "table.md", "report.html", "spec.toml", "tuning.json",
                                      "provenance.json")]
     return LeagueOutcome(out=out, parts_done=done, parts_reused=reused, seconds=time.perf_counter() - started, table=table, files=files)
