@@ -386,12 +386,13 @@ def test_recompute_computes_only_the_named_part_and_keeps_every_other_from_the_f
 def test_recompute_refuses_a_part_the_spec_lacks_and_an_output_without_its_league(tmp_path):
     with pytest.raises(LeagueError, match=r"'pid/nominal'.*ENTRANT one of \['nftsm', 'pi_smc'\] and FAMILY one of \['nominal', 'mismatch'\]"):
         runner.run_league(TINY, tmp_path / "tiny", progress=False, recompute=["pid/nominal"])
-    with pytest.raises(LeagueError, match="needs the finished league in .*no readable provenance.json"):
+    with pytest.raises(LeagueError, match="needs the finished league in .*no readable provenance.json and spec.toml"):
         runner.run_league(TINY, tmp_path / "tiny", progress=False, recompute=["nftsm/nominal"])
     other = tmp_path / "other"
     other.mkdir()
-    (other / "provenance.json").write_text(json.dumps({"league": "big", "spec_hash": "0" * 64}))
-    with pytest.raises(LeagueError, match="league of another spec \\(league 'big'"):
+    (other / "provenance.json").write_text(json.dumps({"league": "big"}))
+    (other / "spec.toml").write_text('name = "big"\n')
+    with pytest.raises(LeagueError, match="league of another spec \\(league 'big'; its spec.toml is not the text of <dict>"):
         runner.run_league(TINY, other, progress=False, recompute=["nftsm/nominal"])
 
 

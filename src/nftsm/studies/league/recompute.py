@@ -8,9 +8,10 @@ then runs as a resumed one: it computes the named parts only and replaces ``OUT`
 The new ``provenance.json`` names the recomputed parts and keeps the replaced output's own
 provenance under ``kept_from``.
 
-The output must be of the same spec (its ``provenance.json`` has the same ``spec_hash``): a
-kept part is only what that spec computed. Whether the code change leaves the kept parts as they
-were is for the caller to know (and to check); this module does not rerun them.
+The output must be of the same spec (its ``spec.toml`` is the spec's text): a kept part is only
+what that spec computed. Its ``spec_hash`` may differ, because the hash also covers the resolved
+scenarios, and so a new setting of a law with its default. Whether the code change leaves the kept
+parts as they were is for the caller to know (and to check); this module does not rerun them.
 """
 
 from __future__ import annotations
@@ -54,7 +55,8 @@ def part_name(league: League, part: tuple[int, str]) -> str:
 
 
 def finished_provenance(league: League, out: Path) -> dict[str, Any]:
-    """The ``provenance.json`` of the finished league in ``out``, checked to be of this spec.
+    """The ``provenance.json`` of the finished league in ``out``, checked to be of this spec (its
+    ``spec.toml`` is the spec's text).
 
     Raises
     ------
@@ -63,12 +65,14 @@ def finished_provenance(league: League, out: Path) -> dict[str, Any]:
     """
     try:
         provenance = json.loads((out / "provenance.json").read_text())
+        text = (out / "spec.toml").read_text()
     except (OSError, ValueError):
-        raise LeagueError(f"--recompute needs the finished league in {out}; it has no readable provenance.json") from None
-    if provenance.get("spec_hash") != league.spec_hash:
+        raise LeagueError(f"--recompute needs the finished league in {out}; it has no readable provenance.json "
+                          "and spec.toml") from None
+    if text != league.text:
         raise LeagueError(
-            f"--recompute: {out} holds the league of another spec (league {provenance.get('league')!r}, spec_hash "
-            f"{str(provenance.get('spec_hash'))[:12]}, this spec's {league.spec_hash[:12]}); run the whole league instead")
+            f"--recompute: {out} holds the league of another spec (league {provenance.get('league')!r}; its spec.toml "
+            f"is not the text of {league.source}); run the whole league instead")
     return provenance
 
 
