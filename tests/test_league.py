@@ -381,6 +381,10 @@ def test_recompute_computes_only_the_named_part_and_keeps_every_other_from_the_f
     assert provenance["recomputed"] == ["nftsm/nominal", "pi_smc/mismatch"]
     assert provenance["kept_from"] == json.loads((reference / "provenance.json").read_text())
     assert not runner.partial_folder(out).exists()
+    sentence = claims.provenance_sentence(out)
+    assert sentence.startswith("It recomputed 2 judging parts (`nftsm/nominal`, `pi_smc/mismatch`) on `")
+    assert "(1 of them in an earlier invocation, interrupted), and kept the other 4 parts from the league output it replaced." in sentence
+    assert sentence.endswith(" " + claims.provenance_sentence(reference).replace("It ran", "That league ran"))
 
 
 def test_recompute_refuses_a_part_the_spec_lacks_and_an_output_without_its_league(tmp_path):

@@ -1,14 +1,14 @@
 """The NMPC's iteration budget and cold restart on the runs where the robot loses its plan.
 
 Runs the ``nmpc+pid`` entrant of ``paper-league`` on the first ``--runs`` runs of its
-``actuator_limits`` family (torque limits of 0.3-1.0 N m, under which the PID speed loop can leave
-the robot metres behind) three ways: as shipped; with the budget but a failed solve's iterate kept
+``actuator_limits`` family (torque limits of 0.3-1.0 N m; with ``--no-anti-windup`` the PID speed
+loop's integrals wind up there and leave the robot metres behind its plan) three ways: as shipped; with the budget but a failed solve's iterate kept
 as the next warm start (``warm``); and as the NMPC was before its budget (``before``: ``sqp`` up to
 100 iterations, each QP up to qrqp's default 1000, the warm start kept). For each run and each way it prints the run's wall time, its RMS x_e, the solves, those
 that did not converge, and the slowest solve. The gains are the entrant's own, or its tuned ones
 from a league's ``tuning.json`` (``--tuning``).
 
-    python tools/probes/nmpc_budget.py [--runs 4] [--tuning results/paper-league/tuning.json]
+    python tools/probes/nmpc_budget.py [--runs 4] [--tuning results/paper-league/tuning.json] [--no-anti-windup]
 """
 
 from __future__ import annotations
@@ -23,6 +23,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--runs", type=int, default=4, help="actuator_limits runs, from the first")
     parser.add_argument("--tuning", default=None, help="a league's tuning.json: judge the tuned gains")
+    parser.add_argument("--no-anti-windup", action="store_true", help="controller.pid.anti_windup = false")
     options = parser.parse_args()
     warnings.simplefilter("ignore")
 
@@ -36,6 +37,8 @@ def main() -> None:
     gains = {}
     if options.tuning:
         gains = next(e["gains"] for e in json.load(open(options.tuning))["entrants"] if e["entrant"] == entrant.name)
+    if options.no_anti_windup:
+        gains["controller.pid.anti_windup"] = False
     runs = family_runs(league, "actuator_limits")[:options.runs]
 
     solves = []

@@ -54,7 +54,8 @@ Iteration budget
     iterate, reported as not converged (``success`` false; such an iterate, like that of any solve
     that did not converge, may lie outside the bounds). Warm-started solves along a reference
     take 2-4 iterations, within both caps; when a torque limit left the robot metres behind its
-    plan, solves without the budget took up to 2.5 s each, with it about 50 ms
+    plan (the PID speed loop with its anti-windup off), solves without the budget took up to 2.5 s
+    each, with it about 50 ms
     (docs/design-notes.md, "Trackers").
 
 CasADi is an optional dependency: ``pip install "nftsm[mpc]"``. It is imported when a
@@ -605,9 +606,11 @@ class NmpcPlanner:
 
     A plan whose solve did not converge is applied (its first input is the solver's last iterate),
     and the next plan starts cold (:meth:`UnicycleNmpc.reset`): a failed iterate warm-started the
-    next solve into failing too (on an ``actuator_limits`` run of the paper league that lost the
-    reference, 114 failed solves of 401 with the warm start kept, 32 with a cold start:
-    ``python tools/probes/nmpc_budget.py --runs 2``, with the league's tuned gains).
+    next solve into failing too (on the second ``actuator_limits`` run of the paper league with the
+    PID's anti-windup off, which lost the reference, 114 failed solves of 401 with the warm start
+    kept, 32 with a cold start: ``python tools/probes/nmpc_budget.py --runs 2 --no-anti-windup
+    --tuning results/paper-league/tuning.json``; with the anti-windup the run keeps to its plan
+    and every solve converges).
 
     Parameters
     ----------

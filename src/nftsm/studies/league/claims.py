@@ -284,13 +284,28 @@ def write_claims_data(folder: str | Path, out: str | Path) -> Path:
 
 
 def provenance_sentence(folder: str | Path) -> str:
-    """Where and how long the league of ``folder`` ran: machine, cores, wall time and load (its ``provenance.json``)."""
-    data = json.loads((Path(folder) / "provenance.json").read_text())
+    """Where and how long the league of ``folder`` ran: machine, cores, wall time and load (its
+    ``provenance.json``); for a league made with ``--recompute``, which parts it computed and where
+    the others came from (the replaced league's provenance, ``kept_from``)."""
+    return _provenance_text(json.loads((Path(folder) / "provenance.json").read_text()))
+
+
+def _provenance_text(data: dict[str, Any], subject: str = "It") -> str:
     machine = data.get("machine", {})
     load = data.get("load_average_start")
     seconds = float(data.get("wall_time_s", math.nan))
     reused = int(data.get("parts_reused", 0))
-    parts = f"; {reused} of its parts were computed before an interruption and reused" if reused else ""
     loaded = f", load average {load[0]:.1f} at its start" if load else ""
-    return (f"It ran on `{machine.get('host', '?')}` ({machine.get('cpus', '?')} cores, {machine.get('platform', '?')}, "
-            f"Python {machine.get('python', '?')}) in {seconds / 60:.1f} min{loaded}{parts}.")
+    where = (f"on `{machine.get('host', '?')}` ({machine.get('cpus', '?')} cores, {machine.get('platform', '?')}, "
+             f"Python {machine.get('python', '?')}) in {seconds / 60:.1f} min{loaded}")
+    recomputed = data.get("recomputed")
+    if recomputed:
+        names = ", ".join(f"`{name}`" for name in recomputed)
+        earlier = len(recomputed) - int(data.get("parts_computed", len(recomputed)))
+        resumed = f" ({earlier} of them in an earlier invocation, interrupted)" if earlier > 0 else ""
+        kept = data.get("kept_from")
+        before = f" {_provenance_text(kept, 'That league')}" if kept else ""
+        return (f"{subject} recomputed {len(recomputed)} judging parts ({names}) {where}{resumed}, and kept the other "
+                f"{reused - max(earlier, 0)} parts from the league output it replaced.{before}")
+    parts = f"; {reused} of its parts were computed before an interruption and reused" if reused else ""
+    return f"{subject} ran {where}{parts}."
