@@ -277,7 +277,7 @@ def held_integral_rate(rate, integral, anti_windup, tau1_cmd, tau2_cmd, tau1, ta
     With ``anti_windup`` nonzero (the law's ``anti_windup``, :mod:`nftsm.control.registry`) and
     either torque saturated (``tau != tau_cmd``), the integral is held unless its rate brings
     it towards zero, :math:`\dot\varepsilon\,\varepsilon < 0`: it may unwind, never wind up
-    (Astrom & Hagglund, *Advanced PID Control*, 2006, sec. 3.5). Both channels are held
+    (Astrom & Hagglund, *Advanced PID Control*, ISA 2006, on integrator windup). Both channels are held
     together, because each wheel's torque mixes both channels' commands (eq (19)). Otherwise
     ``rate`` unchanged: a run whose torques never saturate is the run without anti-windup, bit
     for bit.
