@@ -22,6 +22,7 @@ from typing import Any
 
 from nftsm.errors import LeagueError
 from nftsm.files import write_atomic
+from nftsm.studies.league.parts import judge_part_path, judge_part_text, league_json, tune_part_path
 from nftsm.studies.league.spec import League
 
 SEEDED = "recompute.json"
@@ -76,12 +77,12 @@ def finished_provenance(league: League, out: Path) -> dict[str, Any]:
     return provenance
 
 
-def seed_parts(league: League, out: Path, partial: Path, parts: list[tuple[int, str]], dump) -> dict[str, Any]:
+def seed_parts(league: League, out: Path, partial: Path, parts: list[tuple[int, str]]) -> dict[str, Any]:
     """Write every part but ``parts`` into ``partial`` from the finished league in ``out``, once.
 
     A resumed recompute (the marker :data:`SEEDED` present, naming the same parts) writes
-    nothing: its seeded parts and the recomputed parts it finished are already there.
-    ``dump`` is the league's JSON writer of a part. Returns the replaced output's provenance.
+    nothing: its seeded parts and the recomputed parts it finished are already there. The
+    files are named and written as the runner's (:mod:`nftsm.studies.league.parts`). Returns the replaced output's provenance.
 
     Raises
     ------
@@ -102,7 +103,7 @@ def seed_parts(league: League, out: Path, partial: Path, parts: list[tuple[int, 
 
     tuning = json.loads((out / "tuning.json").read_text())
     for entrant, part in zip(league.entrants, tuning["entrants"], strict=True):
-        write_atomic(partial / f"tune-{entrant.index:03d}.json", dump(part))
+        write_atomic(tune_part_path(partial, entrant), league_json(part))
     table = pq.read_table(out / "league.parquet").to_pylist()
     by_part: dict[tuple[str, str], list[dict]] = {}
     for row in table:
@@ -110,13 +111,13 @@ def seed_parts(league: League, out: Path, partial: Path, parts: list[tuple[int, 
     skipped = set(parts)
     for entrant in league.entrants:
         for family in league.spec.families:
-            path = partial / f"judge-{entrant.index:03d}-{family}.json"
+            path = judge_part_path(partial, entrant, family)
             if (entrant.index, family) in skipped:
                 path.unlink(missing_ok=True)
                 continue
             rows = by_part.get((entrant.name, family))
             if not rows:
                 raise LeagueError(f"--recompute: {out / 'league.parquet'} has no rows of {entrant.name} on {family}")
-            write_atomic(path, dump({"entrant": entrant.name, "family": family, "rows": rows}))
-    write_atomic(marker, dump({"recompute": names}))
+            write_atomic(path, judge_part_text(entrant, family, rows))
+    write_atomic(marker, league_json({"recompute": names}))
     return provenance

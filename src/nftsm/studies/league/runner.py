@@ -40,6 +40,7 @@ from nftsm.folders import FolderLock, check_output_target, remove_leftovers, sta
 from nftsm.studies.cluster import check_workers_or_scheduler, dask_client
 from nftsm.studies.league.compute import step_cost
 from nftsm.studies.league.families import get_family
+from nftsm.studies.league.parts import judge_part_path, judge_part_text, league_json, read_part, tune_part_path
 from nftsm.studies.league.recompute import finished_provenance, parse_parts, part_name, seed_parts
 from nftsm.studies.league.seeds import check_disjoint, family_seed, training_seed
 from nftsm.studies.league.spec import Entrant, League, LeagueSpec, add_league_metrics, load_league
@@ -84,15 +85,6 @@ def partial_folder(out: str | Path) -> Path:
     return out.with_name(out.name + ".partial")
 
 
-def _json(value: Any) -> str:
-    return json.dumps(value, indent=1, allow_nan=True, sort_keys=True) + "\n"
-
-
-def _read_part(path: Path) -> dict | None:
-    try:
-        return json.loads(path.read_text())
-    except (OSError, ValueError):
-        return None
 
 
 class _Bar:
@@ -308,7 +300,7 @@ def _prepare_partial(league: League, partial: Path, resume: bool) -> None:
     identity = {"format": PART_FORMAT, "spec_hash": league.spec_hash, "league": league.spec.name, "nftsm": __version__}
     marker = partial / "league.json"
     remove_leftovers(partial)
-    existing = _read_part(marker) if marker.is_file() else None
+    existing = read_part(marker) if marker.is_file() else None
     if existing is not None and existing != identity:
         if resume:
             raise LeagueError(
@@ -319,13 +311,13 @@ def _prepare_partial(league: League, partial: Path, resume: bool) -> None:
         for path in partial.iterdir():
             if path.name != ".nftsm.lock":
                 shutil.rmtree(path) if path.is_dir() else path.unlink()
-        write_atomic(marker, _json(identity))
+        write_atomic(marker, league_json(identity))
 
 
 def _run_locked(league, out, partial, *, resume, overwrite, workers, scheduler, progress, command, started, load_start,
                 recomputed=()) -> LeagueOutcome:
     _prepare_partial(league, partial, resume)
-    kept_from = seed_parts(league, out, partial, list(recomputed), _json) if recomputed else None
+    kept_from = seed_parts(league, out, partial, list(recomputed)) if recomputed else None
     seed, conditions = training_conditions(league)
     seeds = judging_seeds(league)
     check_disjoint(seed, seeds.values())
@@ -337,10 +329,10 @@ def _run_locked(league, out, partial, *, resume, overwrite, workers, scheduler, 
     tunings: dict[int, dict] = {}
     try:
         for entrant in entrants:
-            path = partial / f"tune-{entrant.index:03d}.json"
-            part = _read_part(path)
+            path = tune_part_path(partial, entrant)
+            part = read_part(path)
             if part is None:
-                text = _json(tune_part(league, entrant, conditions, seed, progress))
+                text = league_json(tune_part(league, entrant, conditions, seed, progress))
                 write_atomic(path, text)
                 part = json.loads(text)  # as a resumed league reads it back: the same keys in the same order
                 done += 1
@@ -352,8 +344,8 @@ def _run_locked(league, out, partial, *, resume, overwrite, workers, scheduler, 
         rows: dict[tuple[int, str], list] = {}
         for entrant in entrants:
             for family in families:
-                path = partial / f"judge-{entrant.index:03d}-{family}.json"
-                part = _read_part(path)
+                path = judge_part_path(partial, entrant, family)
+                part = read_part(path)
                 if part is None:
                     jobs.append((entrant, family, path))
                 else:
@@ -363,7 +355,7 @@ def _run_locked(league, out, partial, *, resume, overwrite, workers, scheduler, 
 
         def finished(entrant, family, path, part_rows):
             nonlocal done
-            text = _json({"entrant": entrant.name, "family": family, "rows": part_rows})
+            text = judge_part_text(entrant, family, part_rows)
             write_atomic(path, text)
             rows[(entrant.index, family)] = json.loads(text)["rows"]
             done += 1
@@ -455,10 +447,10 @@ def _write_output(league, out, rows, tunings, seed, seeds, conditions, *, overwr
         write_atomic(stage / "table.md", table)
         write_atomic(stage / "report.html", report_html(summary, tuning, spec, command, table))
         write_atomic(stage / "spec.toml", league.text)
-        write_atomic(stage / "tuning.json", _json(tuning))
+        write_atomic(stage / "tuning.json", league_json(tuning))
         seconds = time.perf_counter() - started
         provenance = {**_provenance(command, seconds, load_start, done, reused, league), **(recompute or {})}
-        write_atomic(stage / "provenance.json", _json(provenance))
+        write_atomic(stage / "provenance.json", league_json(provenance))
     files = [out / name for name in ("league.parquet", "summary.csv", "table.md", "report.html", "spec.toml", "tuning.json",
                                      "provenance.json")]
     return LeagueOutcome(out=out, parts_done=done, parts_reused=reused, seconds=time.perf_counter() - started, table=table, files=files)
